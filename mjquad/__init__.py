@@ -1,0 +1,7 @@
+"""mjquad: learning high-speed, perception-aware quadrotor flight through clutter on MuJoCo and MJX.
+
+Importing the package loads the compiled `mjquad.ctbr` MuJoCo plugin, so any MJCF that declares it
+compiles afterwards.
+"""
+
+__version__ = "0.1.0"

@@ -1,0 +1,70 @@
+"""Build steps that pyproject.toml cannot express.
+
+1. The CTBR controller is a MuJoCo plugin written in C (mjquad/quad/ctbr_plugin.c). It is compiled
+   as a shared library against the headers and libmujoco that the mujoco-core wheel ships, and is
+   loaded at run time with mujoco.mj_loadPluginLibrary (it is not a Python extension module, it
+   only borrows setuptools' compiler driver).
+2. models/, tracks/ and policies/ live at the top of the repository (the design fixes that layout);
+   a wheel carries copies of them under mjquad/_data/ so an installed package finds them too.
+3. train/ is installed as the leaf package mjquad_train, so `mjquad train` works from a wheel.
+"""
+
+import importlib.util
+import os
+import shutil
+
+from setuptools import Extension, setup
+from setuptools.command.build_py import build_py
+
+DATA_DIRS = ("models", "tracks", "policies")
+
+
+def _mujoco_dir() -> str:
+    spec = importlib.util.find_spec("mujoco")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("building mjquad needs mujoco-core==4.0.1 installed (it ships mjplugin.h)")
+    return list(spec.submodule_search_locations)[0]
+
+
+class BuildPyWithData(build_py):
+    """Copy the top-level data folders into the built package (wheel installs)."""
+
+    def run(self):
+        super().run()
+        if self.editable_mode:  # an editable install reads them from the checkout
+            return
+        for name in DATA_DIRS:
+            if os.path.isdir(name):
+                target = os.path.join(self.build_lib, "mjquad", "_data", name)
+                shutil.rmtree(target, ignore_errors=True)
+                shutil.copytree(name, target, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+
+
+mujoco_dir = _mujoco_dir()
+ctbr_plugin = Extension(
+    "mjquad.quad.libmjquad_ctbr",
+    sources=["mjquad/quad/ctbr_plugin.c"],
+    include_dirs=[os.path.join(mujoco_dir, "include")],
+    extra_compile_args=["-O2", "-std=c11", "-Wall", "-Wextra"],
+    # Link against the wheel's libmujoco by soname; at run time `import mujoco` has already loaded it,
+    # and the runpath finds it beside site-packages/mjquad for wheel installs.
+    extra_objects=[os.path.join(mujoco_dir, "libmujoco.so.4.0.1")],
+    extra_link_args=["-Wl,-rpath,$ORIGIN/../../mujoco"],
+    libraries=["m"],
+)
+
+setup(
+    packages=[
+        "mjquad",
+        "mjquad.quad",
+        "mjquad.scene",
+        "mjquad.sdf",
+        "mjquad.track",
+        "mjquad.task",
+        "mjquad.backends",
+        "mjquad_train",
+    ],
+    package_dir={"mjquad_train": "train"},
+    ext_modules=[ctbr_plugin],
+    cmdclass={"build_py": BuildPyWithData},
+)
