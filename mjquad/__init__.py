@@ -4,4 +4,8 @@ Importing the package loads the compiled `mjquad.ctbr` MuJoCo plugin, so any MJC
 compiles afterwards.
 """
 
+from mjquad.quad.plugin import load_plugin as _load_plugin
+
 __version__ = "0.1.0"
+
+_load_plugin()

@@ -1,0 +1,99 @@
+"""Obstacle course: a compact serpentine of narrow lanes with sharp turns, narrow windows and
+barriers that force changes in elevation.
+
+Divider walls along y split the hall into lanes. Each divider leaves a gap at alternating ends
+(a hairpin turn) and may hold a narrow window at a random height as a shortcut. Inside each lane a
+barrier spans the lane: alternately a low wall (fly over it) and a hanging wall (fly under it).
+Capsule poles stand in some lanes. The ceiling is a plane in geom group 3.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjquad.scene.mjcf import (SceneDescription, box_between, ceiling_plane, ground_plane,
+                               vertical_capsule)
+from mjquad.scene.walls import Opening, wall
+
+
+@dataclass(frozen=True)
+class ObstacleCourseParams:
+    """Parameters of a generated obstacle course (metres)."""
+
+    size_x_m: float = 16.0
+    """Inner length of the hall along x (the lanes are stacked along x)."""
+    size_y_m: float = 10.0
+    """Inner width of the hall along y (the lanes run along y)."""
+    height_m: float = 4.0
+    lane_count: int = 5
+    wall_thickness_m: float = 0.2
+    turn_gap_range_m: tuple[float, float] = (1.2, 1.8)
+    """Width of the gap a divider leaves at its end (the hairpin turn)."""
+    window_size_range_m: tuple[float, float] = (0.9, 1.3)
+    """Side of the square window in a divider (a narrow gap)."""
+    window_probability: float = 0.6
+    low_barrier_height_range_m: tuple[float, float] = (1.2, 2.0)
+    """Top of a low barrier (the drone flies over it)."""
+    hanging_barrier_bottom_range_m: tuple[float, float] = (1.4, 2.2)
+    """Bottom of a hanging barrier (the drone flies under it)."""
+    barrier_thickness_m: float = 0.3
+    poles_per_lane: int = 1
+    pole_radius_m: float = 0.12
+    seed: int = 0
+    sdf_resolution_m: float = 0.05
+
+
+def generate_obstacle_course(params: ObstacleCourseParams = ObstacleCourseParams(),
+                             name: str = "obstacle_course") -> SceneDescription:
+    """An obstacle course scene description (deterministic for a given seed)."""
+    rng = np.random.default_rng(params.seed)
+    half_x, half_y, h = params.size_x_m / 2, params.size_y_m / 2, params.height_m
+    t = params.wall_thickness_m
+    geoms = [ground_plane(half_x + 3, half_y + 3)]
+    geoms += wall("outer_south", "x", -half_y - t / 2, -half_x - t, half_x + t, 0.0, h, t, "wall")
+    geoms += wall("outer_north", "x", half_y + t / 2, -half_x - t, half_x + t, 0.0, h, t, "wall")
+    geoms += wall("outer_west", "y", -half_x - t / 2, -half_y, half_y, 0.0, h, t, "wall")
+    geoms += wall("outer_east", "y", half_x + t / 2, -half_y, half_y, 0.0, h, t, "wall")
+
+    lane_edges = np.linspace(-half_x, half_x, params.lane_count + 1)
+    for index, x in enumerate(lane_edges[1:-1]):
+        gap = rng.uniform(*params.turn_gap_range_m)
+        # Alternate the hairpin between the north and the south end.
+        start, end = (-half_y, half_y - gap) if index % 2 == 0 else (-half_y + gap, half_y)
+        openings = ()
+        if rng.uniform() < params.window_probability:
+            side = rng.uniform(*params.window_size_range_m)
+            bottom = rng.uniform(0.5, h - side - 0.5)
+            centre = rng.uniform(start + side / 2 + 0.5, end - side / 2 - 0.5)
+            openings = (Opening(centre, side, bottom, bottom + side),)
+        geoms += wall(f"divider_{index}", "y", x, start, end, 0.0, h, t, "wall", openings)
+
+    for lane, (x0, x1) in enumerate(zip(lane_edges[:-1], lane_edges[1:])):
+        lane_lo, lane_hi = x0 + t / 2, x1 - t / 2
+        y = rng.uniform(-half_y / 2, half_y / 2)
+        y_lo, y_hi = y - params.barrier_thickness_m / 2, y + params.barrier_thickness_m / 2
+        if lane % 2 == 0:
+            top = rng.uniform(*params.low_barrier_height_range_m)
+            geoms.append(box_between(f"barrier_low_{lane}", (lane_lo, y_lo, 0.0),
+                                     (lane_hi, y_hi, top), "structure"))
+        else:
+            bottom = rng.uniform(*params.hanging_barrier_bottom_range_m)
+            geoms.append(box_between(f"barrier_hanging_{lane}", (lane_lo, y_lo, bottom),
+                                     (lane_hi, y_hi, h), "structure"))
+        for pole in range(params.poles_per_lane):
+            # Poles stand away from the barrier so they do not block it completely.
+            pole_y = y + rng.choice([-1.0, 1.0]) * rng.uniform(1.5, half_y / 2)
+            pole_x = rng.uniform(lane_lo + 0.4, lane_hi - 0.4)
+            geoms.append(vertical_capsule(f"pole_{lane}_{pole}", pole_x, pole_y, 0.0, h,
+                                          params.pole_radius_m, "trunk"))
+    geoms.append(ceiling_plane(half_x + 1, half_y + 1, h))
+    return SceneDescription(
+        name=name,
+        geoms=tuple(geoms),
+        flight_bounds_lo=(-half_x, -half_y, 0.0),
+        flight_bounds_hi=(half_x, half_y, h),
+        sdf_resolution_m=params.sdf_resolution_m,
+        comment=f"generated by mjquad.scene.obstacle_course with {params}",
+    )

@@ -1,0 +1,170 @@
+"""Checks of a track against its scene, and planning of its guiding path.
+
+Collision follows the thesis (§3.5, eq. 3.19): a point collides when SDF(point) < r, with r the
+platform's collision radius (models/platform.yaml). A valid track has
+
+- a scene that exists;
+- its start and every waypoint inside the scene's flight volume and at least r from obstacles;
+- a guiding path whose segments stay at least r from obstacles (sampled every
+  `PATH_CHECK_STEP_M`), which passes every waypoint in order (the path crosses the waypoint's
+  disc in its direction, as the drone must, eq. 3.20) and starts within `MAX_START_OFFSET_M`
+  of the start (the task ends episodes that stray far from the path).
+
+A track without a guiding path gets one from the planner with clearance r + PLANNING_MARGIN_M;
+when the planner finds none, the unreachable waypoint is named.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from mjquad.track import geometry
+from mjquad.track.planner import (PlannerError, PlannerSettings, plan_guiding_path,
+                                  segment_distances)
+from mjquad.track.schema import Track, TrackError
+
+PLANNING_MARGIN_M = 0.15  # planned paths keep collision radius + this where space allows
+PATH_CHECK_STEP_M = 0.05  # sample spacing of the guiding-path collision check
+MAX_START_OFFSET_M = 1.0  # largest allowed distance from the start to the guiding path
+
+
+def collision_radius_m() -> float:
+    """The platform's collision radius (m), from models/platform.yaml."""
+    from mjquad.quad.params import load_platform
+
+    return float(load_platform().collision_radius_m)
+
+
+@lru_cache(maxsize=16)
+def _load_scene_cached(scene: str, mtime_ns: int):
+    from mjquad.scene.registry import load_scene
+
+    return load_scene(scene)
+
+
+def scene_for_track(track: Track):
+    """The track's Scene (cached while its MJCF file is unchanged); TrackError if unknown."""
+    from mjquad.scene.registry import SceneError, resolve_scene_path
+
+    try:
+        xml_path = resolve_scene_path(track.scene)
+    except SceneError as error:
+        raise TrackError(track.file, "scene", track.scene, str(error)) from error
+    return _load_scene_cached(str(xml_path), xml_path.stat().st_mtime_ns)
+
+
+def _inside_bounds(points, lo, hi) -> np.ndarray:
+    return np.all((points >= lo) & (points <= hi), axis=-1)
+
+
+def _check_point(track, field, position, distance_m, radius_m, scene):
+    if not _inside_bounds(position, scene.flight_bounds_lo, scene.flight_bounds_hi):
+        raise TrackError(track.file, field, position,
+                         f"outside the flight volume of scene '{scene.name}' "
+                         f"{scene.flight_bounds_lo.tolist()} .. {scene.flight_bounds_hi.tolist()}")
+    if distance_m < 0.0:
+        raise TrackError(track.file, field, position,
+                         f"inside an obstacle of scene '{scene.name}' (SDF {distance_m:.3f} m)")
+    if distance_m < radius_m:
+        raise TrackError(track.file, field, position,
+                         f"closer to an obstacle ({distance_m:.3f} m) than the collision radius "
+                         f"{radius_m} m")
+
+
+def _first_passing_segment(path: np.ndarray, position, direction, tolerance_m, first_segment: int):
+    """Index of the first path segment at or after first_segment that passes the waypoint, or -1."""
+    passed, _ = geometry.waypoint_crossing(path[:-1], path[1:], position, direction, tolerance_m)
+    passed[:first_segment] = False
+    hits = np.flatnonzero(passed)
+    return int(hits[0]) if len(hits) else -1
+
+
+def check_guiding_path(track: Track, scene, radius_m: float) -> None:
+    """Collision, waypoint-order and start-offset checks of track.guiding_path; TrackError."""
+    path = track.guiding_path
+    outside = np.flatnonzero(~_inside_bounds(path, scene.flight_bounds_lo, scene.flight_bounds_hi))
+    if len(outside):
+        i = int(outside[0])
+        raise TrackError(track.file, f"guiding_path[{i}]", path[i],
+                         f"outside the flight volume of scene '{scene.name}'")
+    closest = segment_distances(scene.sdf, path[:-1], path[1:], PATH_CHECK_STEP_M).min(axis=-1)
+    colliding = np.flatnonzero(closest < radius_m)
+    if len(colliding):
+        i = int(colliding[0])
+        raise TrackError(track.file, f"guiding_path[{i}]", path[i],
+                         f"the segment to guiding_path[{i + 1}] {path[i + 1].tolist()} passes "
+                         f"{closest[i]:.3f} m from an obstacle (through an obstacle or closer than "
+                         f"the collision radius {radius_m} m)")
+    segment = 0
+    for k in range(track.num_waypoints):
+        segment = _first_passing_segment(path, track.waypoint_positions[k],
+                                         track.waypoint_directions[k],
+                                         track.waypoint_tolerances_m[k], segment)
+        if segment < 0:
+            raise TrackError(track.file, "guiding_path", None,
+                             f"does not pass waypoint {k} (waypoints[{k}]) within its tolerance "
+                             "in its direction after the previous waypoints")
+    path_arrays = geometry.path_arrays(path)
+    _, _, offset_m = geometry.closest_point_on_path(path_arrays, track.start_position)
+    if offset_m > MAX_START_OFFSET_M:
+        raise TrackError(track.file, "guiding_path", None,
+                         f"passes {float(offset_m):.2f} m from the start position; at most "
+                         f"{MAX_START_OFFSET_M} m allowed")
+
+
+def validate_track(track: Track, scene=None, radius_m: float | None = None) -> None:
+    """Check a parsed track against its scene (module docstring); raises TrackError."""
+    scene = scene or scene_for_track(track)
+    radius_m = collision_radius_m() if radius_m is None else radius_m
+    check_points(track, scene, radius_m)
+    if track.has_guiding_path:
+        check_guiding_path(track, scene, radius_m)
+
+
+def check_points(track: Track, scene, radius_m: float) -> None:
+    """Start and waypoints inside the flight volume and clear of obstacles; TrackError."""
+    start_distance = float(scene.sdf.query(track.start_position))
+    _check_point(track, "start.position", track.start_position, start_distance, radius_m, scene)
+    distances = scene.sdf.query(track.waypoint_positions)  # (K,)
+    for k in range(track.num_waypoints):
+        _check_point(track, f"waypoints[{k}].position", track.waypoint_positions[k],
+                     float(distances[k]), radius_m, scene)
+
+
+def plan_track_path(track: Track, scene=None, radius_m: float | None = None,
+                    settings: PlannerSettings | None = None) -> np.ndarray:
+    """Plan a guiding path (P, 3) m for the track; TrackError naming an unreachable waypoint."""
+    scene = scene or scene_for_track(track)
+    radius_m = collision_radius_m() if radius_m is None else radius_m
+    check_points(track, scene, radius_m)  # a point in collision is reported as such
+    try:
+        return plan_guiding_path(
+            scene.sdf, track.start_position, track.waypoint_positions,
+            radius_m + PLANNING_MARGIN_M, directions=track.waypoint_directions,
+            min_clearance_m=radius_m, bounds_lo=scene.flight_bounds_lo,
+            bounds_hi=scene.flight_bounds_hi, settings=settings)
+    except PlannerError as error:
+        index = min(error.leg_index or 0, track.num_waypoints - 1)
+        raise TrackError(track.file, f"waypoints[{index}]", track.waypoint_positions[index],
+                         f"unreachable: {error}") from error
+
+
+def with_guiding_path(track: Track, points) -> Track:
+    """A copy of the track with the given guiding path (P, 3)."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    return dataclasses.replace(track, guiding_path=points)
+
+
+_PLANNED_PATHS: dict = {}  # (track file text, scene SDF hash, radius) -> (P, 3)
+
+
+def planned_path_cached(track: Track, scene, radius_m: float) -> np.ndarray:
+    """plan_track_path, remembered per track file content, scene SDF and radius (this process)."""
+    key = (Path(track.file).read_text(), scene.sdf.source_hash, radius_m)
+    if key not in _PLANNED_PATHS:
+        _PLANNED_PATHS[key] = plan_track_path(track, scene, radius_m)
+    return _PLANNED_PATHS[key]
