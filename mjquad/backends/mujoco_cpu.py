@@ -1,0 +1,444 @@
+"""The task on the MuJoCo CPU engine: a Gymnasium `Env` and a batched `VectorEnv`.
+
+The backend owns only physics stepping and ray casting; the task itself (observation, reward,
+termination, checkpoints) is mjquad.task.step run with xp=numpy over a batch of environments.
+
+Per control step: the policy action a in [-1, 1]^4 (clipped) is scaled to the CTBR command
+[f_T N, omega rad/s] (mjquad.quad.controller.normalized_to_ctbr) and written to ctrl; MuJoCo runs
+`physics_substeps` steps, each running the compiled CTBR plugin; then the 144 depth rays are cast
+once from the body origin along the camera directions, excluding the drone's own geoms; then the
+task step. The rays go to mjquad.backends.static_rays (C, the obstacles' bounds computed once,
+MuJoCo's own ray-geom functions): a distance within the depth range equals mj_ray's exactly, and
+a hit beyond the range reads -1 like a miss (the task maps both to the range). Sensors are disabled in the model (the camera rangefinder would otherwise cast its rays
+at every substep), and so are contacts (obstacles have none: collisions come from the SDF).
+
+`MjQuadEnv` steps one mujoco.MjData with mj_step. `MjQuadVectorEnv` steps N simulations on a
+mujoco.batch.Batch thread pool (GIL released) with Batch.step, casts their rays over as many
+threads (GIL released as well), and resets finished environments in the same step (Gymnasium's SAME_STEP autoreset: the last
+observation is in infos["final_obs"], the last info in infos["final_info"]).
+
+Randomness: environment i owns a NumPy Generator seeded with seed + i, which draws its resets and
+checkpoint stores; environment i of a vector env seeded s therefore matches a single env seeded
+s + i, action for action.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import gymnasium
+import mujoco
+import mujoco.batch
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from mjquad.backends.static_rays import StaticRayCaster
+from mjquad.quad.controller import normalized_to_ctbr
+from mjquad.quad.model import build_model, quad_index
+from mjquad.task.checkpoints import (
+    EpisodeStart,
+    ResetUniforms,
+    draw_reset_uniforms,
+    initial_checkpoint_store,
+    sample_episode_starts,
+)
+from mjquad.task.config import TaskConfig
+from mjquad.task.observation import observation_size, rotation_matrix_from_quaternion
+from mjquad.task.reward import REWARD_TERMS
+from mjquad.task.step import PhysicsState, StepResult, begin_episodes, task_step
+from mjquad.task.world import TaskWorld, load_task_world
+
+# MuJoCo warnings that mean the state blew up (MuJoCo then resets the simulation by itself).
+_INSTABILITY_WARNINGS = (
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+)
+RENDER_CAMERAS = ("chase", "onboard")
+
+
+class ActionError(ValueError):
+    """An action holds NaN or inf, or has the wrong shape."""
+
+
+def check_actions(actions, num_envs: int) -> np.ndarray:
+    """Actions as float64 (num_envs, 4); raises ActionError naming the env and the value."""
+    actions = np.asarray(actions, dtype=np.float64)
+    if actions.shape != (num_envs, 4):
+        raise ActionError(f"actions must have shape ({num_envs}, 4) (or (4,) for one env), "
+                          f"got {actions.shape}")
+    bad = ~np.all(np.isfinite(actions), axis=-1)
+    if bad.any():
+        env = int(np.argmax(bad))
+        raise ActionError(f"action of env {env} is not finite: {actions[env].tolist()}; "
+                          "actions must be finite numbers in [-1, 1] (out-of-range are clipped)")
+    return actions
+
+
+def cpu_model(world: TaskWorld) -> mujoco.MjModel:
+    """The scene with the quadrotor for the CPU engine, sensors and contacts off."""
+    model = build_model(world.scene.xml_path, world.platform, backend="cpu", camera=world.camera,
+                        timestep_s=world.config.physics_dt_s)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    return model
+
+
+class _SinglePhysics:
+    """One simulation on an MjData: mj_step for the substeps, the static ray caster for depth."""
+
+    num_envs = 1
+
+    def __init__(self, model: mujoco.MjModel, substeps: int, max_range_m: float):
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.index = quad_index(model)
+        self.substeps = substeps
+        self.max_range_m = max_range_m
+        mujoco.mj_forward(model, self.data)
+        self.rays = StaticRayCaster(model, self.index.body_id, max_range_m, nthread=1)
+
+    def write_start(self, ids, start: EpisodeStart) -> None:
+        d, ix = self.data, self.index
+        mujoco.mj_resetData(self.model, d)
+        d.qpos[ix.qpos_slice] = np.concatenate([start.position_m[0], start.quaternion[0]])
+        d.qvel[ix.qvel_slice] = np.concatenate([start.velocity_mps[0], start.body_rates_radps[0]])
+        d.plugin_state[ix.rotor_speed_slice] = start.rotor_speeds_radps[0]
+        d.plugin_state[ix.drag_coeff_slice] = start.drag_coefficients[0]
+        mujoco.mj_forward(self.model, d)
+
+    def step(self, commands) -> np.ndarray:
+        """Run the substeps with ctrl = commands (1, 4); returns ok (1,) bool."""
+        d = self.data
+        before = sum(d.warning[w].number for w in _INSTABILITY_WARNINGS)
+        d.ctrl[list(self.index.actuator_ids)] = commands[0]
+        mujoco.mj_step(self.model, d, nstep=self.substeps)
+        after = sum(d.warning[w].number for w in _INSTABILITY_WARNINGS)
+        return np.array([after == before])
+
+    def read(self) -> PhysicsState:
+        d, ix = self.data, self.index
+        qpos, qvel = d.qpos[ix.qpos_slice], d.qvel[ix.qvel_slice]
+        return PhysicsState(qpos[None, 0:3].copy(), qpos[None, 3:7].copy(), qvel[None, 0:3].copy(),
+                            qvel[None, 3:6].copy(), d.plugin_state[None, ix.rotor_speed_slice].copy())
+
+    def cast(self, origins_m, directions_world) -> np.ndarray:
+        """Ray distances (1, nray) (m, -1: nothing within range) from origins (1, 3) along unit
+        directions (1, nray, 3); the drone's own geoms are excluded."""
+        return self.rays.cast(origins_m, directions_world)
+
+
+class _BatchPhysics:
+    """N simulations on a mujoco.batch.Batch thread pool: Batch.step, and the static ray caster
+    over as many threads for depth."""
+
+    def __init__(self, model: mujoco.MjModel, num_envs: int, substeps: int, nthread: int,
+                 max_range_m: float):
+        self.model = model
+        self.num_envs = num_envs
+        self.batch = mujoco.batch.Batch(model, num_envs, nthread=nthread)
+        self.index = quad_index(model)
+        self.rays = StaticRayCaster(model, self.index.body_id, max_range_m,
+                                    nthread=self.batch.nthread)
+        self.substeps = substeps
+        self._qpos = self.batch.bind("qpos")
+        self._qvel = self.batch.bind("qvel")
+        self._ctrl = self.batch.bind("ctrl")
+        self._plugin_state = self.batch.bind("plugin_state")
+        self._actuators = list(self.index.actuator_ids)
+
+    def _instability_counts(self) -> np.ndarray:
+        return self.batch.warning[:, _INSTABILITY_WARNINGS, 1].sum(axis=-1)
+
+    def write_start(self, ids, start: EpisodeStart) -> None:
+        ix = self.index
+        self.batch.reset(ids, stage=int(mujoco.mjtStage.mjSTAGE_NONE))
+        self._qpos[ids, ix.qpos_slice] = np.concatenate([start.position_m, start.quaternion], -1)
+        self._qvel[ids, ix.qvel_slice] = np.concatenate(
+            [start.velocity_mps, start.body_rates_radps], -1)
+        self._plugin_state[ids, ix.rotor_speed_slice] = start.rotor_speeds_radps
+        self._plugin_state[ids, ix.drag_coeff_slice] = start.drag_coefficients
+
+    def step(self, commands) -> np.ndarray:
+        before = self._instability_counts()
+        self._ctrl[:, self._actuators] = commands
+        ok = np.ones(self.num_envs, dtype=bool)
+        try:
+            self.batch.step(nstep=self.substeps)
+        except mujoco.batch.SimulationError as error:  # the failed ones kept their old state
+            ok[error.ids] = False
+        return ok & (self._instability_counts() == before)
+
+    def read(self) -> PhysicsState:
+        ix = self.index
+        qpos, qvel = self._qpos[:, ix.qpos_slice], self._qvel[:, ix.qvel_slice]
+        return PhysicsState(qpos[:, 0:3].copy(), qpos[:, 3:7].copy(), qvel[:, 0:3].copy(),
+                            qvel[:, 3:6].copy(), self._plugin_state[:, ix.rotor_speed_slice].copy())
+
+    def cast(self, origins_m, directions_world, ids=None) -> np.ndarray:
+        """Ray distances (n, nray) as _SinglePhysics.cast, for the n envs `ids` (default all)
+        whose origins (n, 3) and directions (n, nray, 3) are given (the scene is static, so
+        which envs they are does not matter)."""
+        return self.rays.cast(origins_m, directions_world)
+
+
+class CpuTaskRunner:
+    """The task for N environments on one of the physics adapters above (NumPy task math)."""
+
+    def __init__(self, world: TaskWorld, physics, seeds: Sequence[int | None]):
+        self.world = world
+        self.config: TaskConfig = world.config
+        self.physics = physics
+        self.num_envs = physics.num_envs
+        self.rngs = [np.random.default_rng(seed) for seed in seeds]
+        self.checkpoints = initial_checkpoint_store(world.bank, self.num_envs,
+                                                    world.hover_rotor_speed_radps)
+        self.speed_limit_mps = self.config.speed_limit_mps()
+        self.state = None
+        self.from_checkpoint = np.zeros(self.num_envs, dtype=bool)
+        self.physics_state = None
+
+    def seed(self, seeds: Sequence[int | None]) -> None:
+        self.rngs = [np.random.default_rng(seed) for seed in seeds]
+
+    def set_training_progress(self, progress: float) -> None:
+        """Speed limit of the episodes that start from now on (§4.3 schedule)."""
+        self.speed_limit_mps = self.config.speed_limit_mps(float(progress))
+
+    def _depths(self, physics: PhysicsState, ids=None) -> np.ndarray:
+        """(n, 144) distances; all misses when the observation has no depth (no rays cast)."""
+        n = physics.position_m.shape[0]
+        if not self.config.uses_depth:
+            return np.full((n, 144), -1.0)
+        rotation = rotation_matrix_from_quaternion(physics.quaternion)  # (n, 3, 3)
+        directions = np.einsum("nij,rj->nri", rotation, self.world.context.ray_directions_body)
+        if ids is None:
+            return self.physics.cast(physics.position_m, directions)
+        return self.physics.cast(physics.position_m, directions, ids=ids)
+
+    def reset(self, ids) -> np.ndarray:
+        """Start new episodes for envs `ids` (int array); returns their observations."""
+        ids = np.asarray(ids, dtype=np.int64)
+        draws = [draw_reset_uniforms(self.rngs[i], 1) for i in ids]
+        uniforms = ResetUniforms(*(np.concatenate(parts) for parts in zip(*draws)))
+        store = type(self.checkpoints)(*(field[ids] for field in self.checkpoints))
+        world = self.world
+        start = sample_episode_starts(world.bank, store, uniforms, world.enabled_tracks,
+                                      self.config.reset_probability, world.hover_rotor_speed_radps,
+                                      world.drag_low, world.drag_high)
+        self.physics.write_start(ids, start)
+        start_physics = PhysicsState(start.position_m, start.quaternion, start.velocity_mps,
+                                     start.body_rates_radps, start.rotor_speeds_radps)
+        depths = self._depths(start_physics, None if self.num_envs == 1 else ids)
+        state, observation = begin_episodes(self.config, world.context, start, depths,
+                                            self.speed_limit_mps)
+        if self.state is None:
+            self.state = type(state)(*(np.array(field) for field in state))  # covers every env
+        else:
+            for field, new in zip(self.state, state):
+                field[ids] = new
+        self.from_checkpoint[ids] = start.from_checkpoint
+        return observation.astype(np.float32)
+
+    def step(self, actions) -> StepResult:
+        """Advance every env by one control step; returns the task's StepResult (NumPy)."""
+        actions = check_actions(actions, self.num_envs)
+        commands = normalized_to_ctbr(actions, self.world.platform)
+        ok = self.physics.step(commands)
+        physics = self.physics.read()
+        depths = self._depths(physics)
+        store_uniform = np.array([rng.random() for rng in self.rngs])
+        result = task_step(self.config, self.world.context, self.state, physics, depths,
+                           self.checkpoints, store_uniform, xp=np, physics_ok=ok)
+        self.state = result.state
+        self.checkpoints = result.checkpoints
+        self.physics_state = physics
+        return result
+
+    def infos(self, result: StepResult) -> dict:
+        """Per-env arrays of every reward term (scaled and unscaled) and every flag."""
+        info = {f"reward/{name}": result.scaled_terms[name] for name in REWARD_TERMS}
+        info.update({f"reward_unscaled/{name}": result.terms[name] for name in REWARD_TERMS})
+        termination = result.termination
+        for name in ("collision", "too_far", "out_of_bounds", "non_finite", "success"):
+            info[name] = getattr(termination, name)
+        info["is_success"] = termination.success
+        info.update(result.info)
+        info["track_id"] = result.state.track_id
+        info["from_checkpoint"] = self.from_checkpoint.copy()
+        info["speed_limit_mps"] = result.state.speed_limit_mps
+        return info
+
+
+def _spaces(config: TaskConfig):
+    observation = spaces.Box(-np.inf, np.inf, (observation_size(config.observation),), np.float32)
+    action = spaces.Box(-1.0, 1.0, (4,), np.float32)
+    return observation, action
+
+
+class MjQuadEnv(gymnasium.Env):
+    """Perception-aware quadrotor flight on one track set, one simulation (MuJoCo CPU).
+
+    tracks: track names or paths (one scene); config: TaskConfig; render_mode: None or
+    "rgb_array"; render_camera: "chase" (behind and above the drone) or "onboard" (the depth
+    camera's view); render_width/height: pixels.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
+
+    def __init__(self, tracks: Sequence[str], config: TaskConfig | None = None,
+                 render_mode: str | None = None, render_camera: str = "chase",
+                 render_width: int = 640, render_height: int = 480, platform=None):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if render_camera not in RENDER_CAMERAS:
+            raise ValueError(f"render_camera must be one of {RENDER_CAMERAS}, got {render_camera!r}")
+        self.world = load_task_world(tracks, config, platform)
+        self.config = self.world.config
+        self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self.config.control_dt_s)))
+        self.model = cpu_model(self.world)
+        self.physics = _SinglePhysics(self.model, self.config.physics_substeps,
+                                      self.config.depth_max_range_m)
+        self.runner = CpuTaskRunner(self.world, self.physics, [None])
+        self.observation_space, self.action_space = _spaces(self.config)
+        self.render_mode = render_mode
+        self.render_camera = render_camera
+        self.render_size = (int(render_height), int(render_width))
+        self._renderer = None
+
+    @property
+    def data(self) -> mujoco.MjData:
+        return self.physics.data
+
+    @property
+    def track_names(self) -> tuple:
+        return self.world.track_names
+
+    def set_training_progress(self, progress: float) -> None:
+        """Fraction of training done, in [0, 1]: sets v_max of the next episodes."""
+        self.runner.set_training_progress(progress)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.runner.seed([seed])
+        observation = self.runner.reset(np.array([0]))
+        info = {"track": self.world.track_names[int(self.runner.state.track_id[0])],
+                "from_checkpoint": bool(self.runner.from_checkpoint[0]),
+                "speed_limit_mps": float(self.runner.speed_limit_mps)}
+        return observation[0], info
+
+    def step(self, action):
+        if self.runner.state is None:
+            raise gymnasium.error.ResetNeeded("call reset() before step()")
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (4,):
+            raise ActionError(f"action must have shape (4,), got {action.shape}")
+        result = self.runner.step(action[None, :])
+        info = {key: value[0].item() for key, value in self.runner.infos(result).items()}
+        info["track"] = self.world.track_names[int(result.state.track_id[0])]
+        return (result.observation[0].astype(np.float32), float(result.reward[0]),
+                bool(result.termination.terminated[0]), bool(result.termination.truncated[0]), info)
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            height, width = self.render_size
+            self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, height)
+            self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, width)
+            self._renderer = mujoco.Renderer(self.model, height=height, width=width)
+        data = self.physics.data
+        mujoco.mj_forward(self.model, data)
+        if self.render_camera == "onboard":
+            self._renderer.update_scene(data, camera=self.physics.index.camera_id)
+        else:
+            self._renderer.update_scene(data, camera=self._chase_camera(data))
+        return self._renderer.render()
+
+    def _chase_camera(self, data) -> mujoco.MjvCamera:
+        """A camera 3 m behind and above the drone, looking along its heading."""
+        camera = mujoco.MjvCamera()
+        camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+        camera.trackbodyid = self.physics.index.body_id
+        camera.distance = 3.0
+        camera.elevation = -20.0
+        body_x = data.xmat[self.physics.index.body_id].reshape(3, 3)[:, 0]
+        camera.azimuth = float(np.degrees(np.arctan2(body_x[1], body_x[0])))
+        return camera
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class MjQuadVectorEnv(VectorEnv):
+    """N environments of the task on a mujoco.batch thread pool, autoreset in the same step.
+
+    tracks, config: as MjQuadEnv; num_envs: N; nthread: worker threads (0: all CPUs).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, tracks: Sequence[str], num_envs: int, config: TaskConfig | None = None,
+                 nthread: int = 0, platform=None, render_mode=None):
+        if render_mode is not None:
+            raise ValueError("the vector env does not render; use MjQuadEnv(render_mode='rgb_array')")
+        self.world = load_task_world(tracks, config, platform)
+        self.config = self.world.config
+        self.num_envs = int(num_envs)
+        self.model = cpu_model(self.world)
+        self.physics = _BatchPhysics(self.model, self.num_envs, self.config.physics_substeps,
+                                     nthread, self.config.depth_max_range_m)
+        self.runner = CpuTaskRunner(self.world, self.physics, [None] * self.num_envs)
+        self.single_observation_space, self.single_action_space = _spaces(self.config)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = None
+        self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self.config.control_dt_s)))
+
+    @property
+    def track_names(self) -> tuple:
+        return self.world.track_names
+
+    def set_training_progress(self, progress: float) -> None:
+        """Fraction of training done, in [0, 1]: sets v_max of the episodes that start next."""
+        self.runner.set_training_progress(progress)
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            seeds = list(seed) if isinstance(seed, (list, tuple)) else [
+                seed + i for i in range(self.num_envs)]
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"reset got {len(seeds)} seeds for {self.num_envs} envs")
+            self.runner.seed(seeds)
+        observations = self.runner.reset(np.arange(self.num_envs))
+        info = {"track_id": self.runner.state.track_id.copy(),
+                "from_checkpoint": self.runner.from_checkpoint.copy()}
+        return observations, info
+
+    def step(self, actions):
+        if self.runner.state is None:
+            raise gymnasium.error.ResetNeeded("call reset() before step()")
+        result = self.runner.step(actions)
+        observations = result.observation.astype(np.float32)
+        rewards = result.reward.astype(np.float64)
+        terminated = result.termination.terminated.copy()
+        truncated = result.termination.truncated.copy()
+        infos = self.runner.infos(result)
+        done = np.flatnonzero(terminated | truncated)
+        if done.size:
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in done:
+                final_obs[i] = observations[i].copy()
+            mask = np.zeros(self.num_envs, dtype=bool)
+            mask[done] = True
+            infos["final_info"] = {key: value.copy() for key, value in infos.items()}
+            infos["_final_info"] = mask
+            infos["final_obs"] = final_obs
+            infos["_final_obs"] = mask.copy()
+            observations[done] = self.runner.reset(done)
+        return observations, rewards, terminated, truncated, infos

@@ -1,0 +1,183 @@
+"""Checkpoint resets, track sampling and drag randomization (thesis §4.3, §4.3.1), for NumPy and
+jax.numpy.
+
+Every environment keeps its own store of checkpoint states, (N envs, T tracks, C checkpoints).
+It starts as hover states at the checkpoints' path points (`initial_checkpoint_store`). When an
+environment passes checkpoint c of its track, it stores its current state there with probability
+`checkpoint_store_probability` (`record_checkpoints`). On reset it starts from a random stored
+checkpoint with probability `reset_probability` (0 in evaluation), otherwise from the track's
+start (`sample_episode_starts`). Randomness comes in as uniform samples in [0, 1) drawn by the
+caller (`draw_reset_uniforms` for NumPy; jax.random.uniform of the same shapes for JAX), so both
+backends run this same code.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from mjquad.task.observation import yaw_quaternion
+from mjquad.task.tracks import TrackBank
+
+NUM_ROTORS = 4
+
+
+class CheckpointStore(NamedTuple):
+    """Stored physics and task state per environment, track and checkpoint."""
+
+    position_m: object  # (N, T, C, 3) world
+    quaternion: object  # (N, T, C, 4) [w, x, y, z] body to world
+    velocity_mps: object  # (N, T, C, 3) world
+    body_rates_radps: object  # (N, T, C, 3) body frame
+    rotor_speeds_radps: object  # (N, T, C, 4)
+    next_waypoint: object  # (N, T, C) int32
+
+
+class ResetUniforms(NamedTuple):
+    """Uniform samples in [0, 1) that decide one reset per environment."""
+
+    track: object  # (N,) which enabled track
+    from_checkpoint: object  # (N,) start from a checkpoint when < reset probability
+    checkpoint: object  # (N,) which valid checkpoint
+    drag: object  # (N, 3) drag coefficient within its range
+
+
+class EpisodeStart(NamedTuple):
+    """Initial state of an episode per environment."""
+
+    track_id: object  # (N,) int32
+    position_m: object  # (N, 3)
+    quaternion: object  # (N, 4)
+    velocity_mps: object  # (N, 3)
+    body_rates_radps: object  # (N, 3)
+    rotor_speeds_radps: object  # (N, 4)
+    next_waypoint: object  # (N,) int32
+    drag_coefficients: object  # (N, 3) N s/m
+    from_checkpoint: object  # (N,) bool
+
+
+def draw_reset_uniforms(rng: np.random.Generator, num_envs: int) -> ResetUniforms:
+    """NumPy draw of the uniforms of `num_envs` resets."""
+    return ResetUniforms(
+        track=rng.random(num_envs),
+        from_checkpoint=rng.random(num_envs),
+        checkpoint=rng.random(num_envs),
+        drag=rng.random((num_envs, 3)),
+    )
+
+
+def initial_checkpoint_store(bank: TrackBank, num_envs: int, hover_rotor_speed_radps: float,
+                             xp=np) -> CheckpointStore:
+    """Hover states at every checkpoint of every track, the same for each environment."""
+    lead = (num_envs,) + tuple(bank.checkpoint_yaw_rad.shape)  # (N, T, C)
+    position = xp.broadcast_to(xp.asarray(bank.checkpoint_position_m), lead + (3,))
+    quaternion = xp.broadcast_to(yaw_quaternion(xp.asarray(bank.checkpoint_yaw_rad), xp),
+                                 lead + (4,))
+    return CheckpointStore(
+        position_m=xp.array(position),
+        quaternion=xp.array(quaternion),
+        velocity_mps=xp.zeros(lead + (3,)),
+        body_rates_radps=xp.zeros(lead + (3,)),
+        rotor_speeds_radps=xp.full(lead + (NUM_ROTORS,), hover_rotor_speed_radps),
+        next_waypoint=xp.array(xp.broadcast_to(xp.asarray(bank.checkpoint_next_waypoint), lead)),
+    )
+
+
+def passed_checkpoint(bank: TrackBank, track_id, prev_arclength_m, arclength_m, xp=np):
+    """Index of the checkpoint passed this step (moving forward along the path), or -1. (N,).
+
+    Checkpoint c sits at arclength (c + 1) * spacing; steps are much shorter than the spacing,
+    so at most one is passed per step.
+    """
+    spacing = bank.checkpoint_spacing_m
+    index_now = xp.floor(arclength_m / spacing).astype(xp.int32) - 1  # last checkpoint behind
+    index_before = xp.floor(prev_arclength_m / spacing).astype(xp.int32) - 1
+    valid = (index_now > index_before) & (index_now >= 0) & (
+        index_now < bank.checkpoint_count[track_id])
+    return xp.where(valid, index_now, -1)
+
+
+def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store_uniform,
+                       store_probability: float, allowed, position_m, quaternion, velocity_mps,
+                       body_rates_radps, rotor_speeds_radps, next_waypoint, xp=np):
+    """Store the current state at the passed checkpoint, with probability store_probability.
+
+    track_id, checkpoint_index (-1: none), next_waypoint: int (N,); store_uniform: (N,) in [0, 1);
+    allowed: bool (N,), e.g. not crashed this step. State arrays are (N, k).
+    Returns the updated store (a masked write, so it jits).
+    """
+    num_tracks, num_checkpoints = store.next_waypoint.shape[1:]
+    write = (checkpoint_index >= 0) & (store_uniform < store_probability) & allowed  # (N,)
+    mask = (
+        write[:, None, None]
+        & (xp.arange(num_tracks)[None, :, None] == track_id[:, None, None])
+        & (xp.arange(num_checkpoints)[None, None, :] == checkpoint_index[:, None, None])
+    )  # (N, T, C)
+
+    def put(stored, current):
+        return xp.where(mask[..., None], current[:, None, None, :], stored)
+
+    return CheckpointStore(
+        position_m=put(store.position_m, position_m),
+        quaternion=put(store.quaternion, quaternion),
+        velocity_mps=put(store.velocity_mps, velocity_mps),
+        body_rates_radps=put(store.body_rates_radps, body_rates_radps),
+        rotor_speeds_radps=put(store.rotor_speeds_radps, rotor_speeds_radps),
+        next_waypoint=xp.where(mask, next_waypoint[:, None, None], store.next_waypoint),
+    )
+
+
+def pick_enabled(enabled, uniform, xp=np):
+    """Index of the k-th True entry of enabled (T,), k = floor(uniform * count). (N,) int32."""
+    enabled = xp.asarray(enabled)
+    count = xp.sum(enabled)
+    k = xp.minimum(xp.floor(uniform * count), count - 1)  # (N,)
+    running = xp.cumsum(enabled)  # (T,)
+    return xp.argmax(running[None, :] > k[:, None], axis=-1).astype(xp.int32)
+
+
+def sample_episode_starts(bank: TrackBank, store: CheckpointStore, uniforms: ResetUniforms,
+                          enabled_tracks, reset_probability: float,
+                          hover_rotor_speed_radps: float, drag_low, drag_high,
+                          xp=np) -> EpisodeStart:
+    """Draw each environment's track and initial state.
+
+    enabled_tracks: bool (T,), the train or eval set (at least one True); reset_probability: chance
+    to start from a stored checkpoint; drag_low, drag_high: (3,) N s/m, equal for no randomization.
+    """
+    num_envs = uniforms.track.shape[0]
+    track = pick_enabled(enabled_tracks, uniforms.track, xp)  # (N,)
+    count = bank.checkpoint_count[track]  # (N,)
+    checkpoint = xp.minimum(xp.floor(uniforms.checkpoint * count), count - 1).astype(xp.int32)
+    from_checkpoint = uniforms.from_checkpoint < reset_probability  # (N,)
+    env = xp.arange(num_envs)
+
+    def choose(stored, default):
+        saved = stored[env, track, checkpoint]
+        flag = from_checkpoint.reshape(from_checkpoint.shape + (1,) * (saved.ndim - 1))
+        return xp.where(flag, saved, default)
+
+    zeros3 = xp.zeros((num_envs, 3))
+    drag_low = xp.asarray(drag_low)
+    drag_high = xp.asarray(drag_high)
+    return EpisodeStart(
+        track_id=track,
+        position_m=choose(store.position_m, bank.start_position_m[track]),
+        quaternion=choose(store.quaternion, yaw_quaternion(bank.start_yaw_rad[track], xp)),
+        velocity_mps=choose(store.velocity_mps, bank.start_velocity_mps[track]),
+        body_rates_radps=choose(store.body_rates_radps, zeros3),
+        rotor_speeds_radps=choose(store.rotor_speeds_radps,
+                                  xp.full((num_envs, NUM_ROTORS), hover_rotor_speed_radps)),
+        next_waypoint=choose(store.next_waypoint, xp.zeros(num_envs, dtype=xp.int32)).astype(
+            xp.int32),
+        drag_coefficients=drag_low + uniforms.drag * (drag_high - drag_low),
+        from_checkpoint=from_checkpoint,
+    )
+
+
+def drag_range(platform, randomize: bool):
+    """(low (3,), high (3,)) drag coefficients (N s/m): nominal * (1 -+ r), or nominal twice."""
+    nominal = np.asarray(platform.drag_coeff_n_s_per_m, dtype=np.float64)
+    spread = platform.drag_randomization_rel if randomize else 0.0
+    return nominal * (1.0 - spread), nominal * (1.0 + spread)

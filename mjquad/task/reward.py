@@ -1,0 +1,182 @@
+"""Reward of the perception-aware flight task, eq. 4.1–4.12 of the thesis, for NumPy and jax.numpy.
+
+Each term r_* is computed unscaled; the reward is R = sum_i c_i * r_i (eq. 4.1) with the
+coefficients of `RewardCoefficients` (Table 5.1). Eq. 4.1 lists the velocity term twice; its two
+cases (too slow, too fast) exclude each other, so here it is one term holding either case.
+
+Deviations that the equations leave open, and what is done here:
+- Eq. 4.4 has no direction when a projection is (nearly) zero: the body x axis straight up or
+  down, or the visible point straight above/below the drone or at the drone itself (nothing
+  further visible). d_o is then 0: no orientation penalty and no progress scaling. The cut-off
+  ORIENTATION_MIN_PROJECTION keeps float32 rounding noise from picking a random direction.
+- The privileged variant has no yaw constraint: d_o = 0, so r_O = 0 and exp(-d_o) = 1 in r_P.
+- Variants without depth have no depth measurements: r_OA = 0.
+- Exponents of the speed terms are clipped to +-SPEED_EXPONENT_CAP so that no value (of either
+  branch of a `where`) overflows float32; the cap is far beyond any speed the platform reaches.
+- In the first `reduced_penalty_steps` steps of an episode the penalty terms (orientation,
+  angular velocity, velocity, obstacle avoidance) are multiplied by `reduced_penalty_factor`.
+- r_C (eq. 4.12) is 1 on any crash: obstacle collision, too far from the guiding path, out of
+  the scene bounds, or a non-finite state; a non-finite state zeroes every other term.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjquad.task.config import RewardCoefficients
+
+REWARD_TERMS = (
+    "progress",
+    "traveled_distance",
+    "waypoint",
+    "orientation",
+    "angular_velocity",
+    "velocity",
+    "obstacle_avoidance",
+    "collision",
+)
+PENALTY_TERMS = ("orientation", "angular_velocity", "velocity", "obstacle_avoidance")
+SPEED_EXPONENT_CAP = 25.0  # 20**25 = 3e32 < float32 max
+ORIENTATION_MIN_PROJECTION = 1e-3  # m (or unit length for the body axis)
+
+
+def speed_scale(speed_mps, v_min_mps, v_max_mps, xp=np):
+    """s_sp of eq. 4.3: 1 inside [v_min, v_max], decaying as 10^(v_max-|v|) / 20^(|v|-v_min)."""
+    above = xp.clip(speed_mps - v_max_mps, -SPEED_EXPONENT_CAP, SPEED_EXPONENT_CAP)
+    below = xp.clip(v_min_mps - speed_mps, -SPEED_EXPONENT_CAP, SPEED_EXPONENT_CAP)
+    return xp.where(
+        speed_mps > v_max_mps,
+        10.0 ** (-above),
+        xp.where(speed_mps < v_min_mps, 20.0 ** (-below), 1.0),
+    )
+
+
+def velocity_penalty(speed_mps, v_min_mps, v_max_mps, xp=np):
+    """r_V of eq. 4.10: 10^(|v|-v_max) above v_max, 20^(v_min-|v|) below v_min, else 0."""
+    above = xp.clip(speed_mps - v_max_mps, -SPEED_EXPONENT_CAP, SPEED_EXPONENT_CAP)
+    below = xp.clip(v_min_mps - speed_mps, -SPEED_EXPONENT_CAP, SPEED_EXPONENT_CAP)
+    return xp.where(
+        speed_mps > v_max_mps,
+        10.0**above,
+        xp.where(speed_mps < v_min_mps, 20.0**below, 0.0),
+    )
+
+
+def _horizontal(vector, xp):
+    """Projection of (..., 3) onto the world xy plane (eq. 4.5) and its length."""
+    flat = vector * xp.asarray([1.0, 1.0, 0.0], dtype=vector.dtype)
+    return flat, xp.linalg.norm(flat, axis=-1, keepdims=True)
+
+
+def orientation_distance(body_x_world, visible_point_rel_m, xp=np):
+    """d_o of eq. 4.4: distance between the horizontal unit directions of x_b and p_gp, in [0, 2].
+
+    0 where either projection is shorter than ORIENTATION_MIN_PROJECTION (no direction).
+    """
+    x_flat, x_norm = _horizontal(body_x_world, xp)
+    p_flat, p_norm = _horizontal(visible_point_rel_m, xp)
+    defined = (x_norm > ORIENTATION_MIN_PROJECTION) & (p_norm > ORIENTATION_MIN_PROJECTION)
+    safe_x = xp.where(defined, x_norm, 1.0)
+    safe_p = xp.where(defined, p_norm, 1.0)
+    distance = xp.linalg.norm(x_flat / safe_x - p_flat / safe_p, axis=-1, keepdims=True)
+    return xp.where(defined, distance, 0.0)[..., 0]
+
+
+def obstacle_avoidance(velocity_mps, pooled_depths_m, pooled_directions_world, xp=np):
+    """r_OA of eq. 4.11: mean over the 16 measurements of min(0, -v.d / (1 + m^2)), <= 0.
+
+    velocity_mps: (..., 3); pooled_depths_m: (..., 16); pooled_directions_world: (..., 16, 3).
+    """
+    along = xp.sum(pooled_directions_world * velocity_mps[..., None, :], axis=-1)  # (..., 16)
+    per_measurement = xp.minimum(0.0, -along / (1.0 + pooled_depths_m**2))
+    return xp.mean(per_measurement, axis=-1)
+
+
+def reward_terms(
+    *,
+    progress_m,
+    arclength_m,
+    distance_to_path_m,
+    d_gp_max_m,
+    speed_mps,
+    v_min_mps,
+    v_max_mps,
+    body_x_world,
+    visible_point_rel_m,
+    waypoint_passed,
+    waypoint_distance_m,
+    waypoint_tolerance_m,
+    body_rates_radps,
+    velocity_mps,
+    pooled_depths_m,
+    pooled_directions_world,
+    crashed,
+    non_finite,
+    constrains_yaw: bool,
+    uses_depth: bool,
+    xp=np,
+):
+    """Unscaled terms r_* of eq. 4.2–4.12, each (...,), keyed by REWARD_TERMS.
+
+    progress_m: arclength gained along the guiding path this step (p, m); arclength_m: distance
+    along the path from its start (d_t, m); distance_to_path_m: d_gp (m); body_x_world: body x
+    axis in the world frame (..., 3); visible_point_rel_m: p_gp (..., 3); waypoint_*: whether a
+    waypoint was passed, the crossing point's distance to its centre and its tolerance (m);
+    crashed, non_finite: bool (...,). constrains_yaw, uses_depth: static flags of the variant.
+    """
+    s_sp = speed_scale(speed_mps, v_min_mps, v_max_mps, xp)
+    if constrains_yaw:
+        d_o = orientation_distance(body_x_world, visible_point_rel_m, xp)
+    else:
+        d_o = xp.zeros_like(speed_mps)
+    path_factor = 1.0 - distance_to_path_m / d_gp_max_m
+    safe_tolerance = xp.where(waypoint_tolerance_m > 0, waypoint_tolerance_m, 1.0)
+    waypoint = xp.where(waypoint_passed, 1.0 - waypoint_distance_m / safe_tolerance, 0.0)
+    if uses_depth:
+        avoidance = obstacle_avoidance(velocity_mps, pooled_depths_m, pooled_directions_world, xp)
+    else:
+        avoidance = xp.zeros_like(speed_mps)
+    terms = {
+        "progress": progress_m * s_sp * xp.exp(-d_o) * path_factor,  # eq. 4.2
+        "traveled_distance": arclength_m * s_sp,  # eq. 4.6
+        "waypoint": waypoint,  # eq. 4.7
+        "orientation": xp.exp(d_o) - 1.0,  # eq. 4.8
+        "angular_velocity": xp.linalg.norm(body_rates_radps, axis=-1),  # eq. 4.9
+        "velocity": velocity_penalty(speed_mps, v_min_mps, v_max_mps, xp),  # eq. 4.10
+        "obstacle_avoidance": avoidance,  # eq. 4.11
+    }
+    # A non-finite state makes every term meaningless: keep only the crash penalty.
+    terms = {name: xp.where(non_finite, 0.0, value) for name, value in terms.items()}
+    terms["collision"] = xp.where(crashed, 1.0, 0.0)  # eq. 4.12
+    return terms
+
+
+def scale_terms(
+    terms,
+    coefficients: RewardCoefficients,
+    path_length_m,
+    step_count,
+    reduced_penalty_steps: int,
+    reduced_penalty_factor: float,
+    xp=np,
+):
+    """c_i * r_i for each term, and their sum R (eq. 4.1).
+
+    path_length_m: l_GP (...,) m, which sets c_TD; step_count: (...,) steps taken before this
+    one, for the reduced penalties of the episode's first steps.
+    Returns (reward (...,), scaled terms dict).
+    """
+    penalty_scale = xp.where(step_count < reduced_penalty_steps, reduced_penalty_factor, 1.0)
+    c = {
+        "progress": coefficients.progress,
+        "traveled_distance": coefficients.traveled_distance_per_path_length / path_length_m,
+        "waypoint": coefficients.waypoint,
+        "orientation": coefficients.orientation * penalty_scale,
+        "angular_velocity": coefficients.angular_velocity * penalty_scale,
+        "velocity": coefficients.velocity * penalty_scale,
+        "obstacle_avoidance": coefficients.obstacle_avoidance * penalty_scale,
+        "collision": coefficients.collision,
+    }
+    scaled = {name: c[name] * terms[name] for name in REWARD_TERMS}
+    reward = sum(scaled[name] for name in REWARD_TERMS)
+    return reward, scaled

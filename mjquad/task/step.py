@@ -1,0 +1,286 @@
+"""One control step of the task, shared by the MuJoCo CPU and the MJX backends.
+
+A backend owns the physics and the ray casting; after its substeps it hands the new physics state
+and the 144 ray distances to `task_step`, which returns everything else: the next task state, the
+observation, the reward and its terms, the end-of-episode flags and the updated checkpoint store.
+`begin_episodes` does the same for the first observation after a reset. Both take the array
+module `xp` (numpy or jax.numpy), work on a leading batch dimension N and are jittable: the
+config is static (Python values), everything else is arrays.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from mjquad.sdf.grid import sdf_value
+from mjquad.task.checkpoints import (
+    CheckpointStore,
+    EpisodeStart,
+    passed_checkpoint,
+    record_checkpoints,
+)
+from mjquad.task.config import TaskConfig
+from mjquad.task.observation import (
+    build_observation,
+    pool_depths,
+    rotation_matrix_from_quaternion,
+)
+from mjquad.task.reward import REWARD_TERMS, reward_terms, scale_terms
+from mjquad.task.termination import Termination, state_is_finite, termination_flags
+from mjquad.task.tracks import TrackBank, track_path
+from mjquad.track.geometry import closest_point_on_path, furthest_visible_point, waypoint_crossing
+
+
+class PhysicsState(NamedTuple):
+    """The drone's state after the physics substeps, per environment."""
+
+    position_m: object  # (N, 3) world
+    quaternion: object  # (N, 4) [w, x, y, z] body to world
+    velocity_mps: object  # (N, 3) world
+    body_rates_radps: object  # (N, 3) body frame
+    rotor_speeds_radps: object  # (N, 4)
+
+
+class TaskState(NamedTuple):
+    """What the task remembers between steps, per environment."""
+
+    track_id: object  # (N,) int32
+    next_waypoint: object  # (N,) int32, == waypoint count after the last one
+    prev_position_m: object  # (N, 3) position after the previous step
+    prev_arclength_m: object  # (N,) guiding-path arclength of the previous closest point
+    step_count: object  # (N,) int32 steps taken in this episode
+    speed_limit_mps: object  # (N,) v_max of this episode
+
+
+class TaskContext(NamedTuple):
+    """The fixed world of the task: tracks, obstacles, sensor and drone size (arrays only)."""
+
+    bank: TrackBank
+    sdf_values: object  # (nx, ny, nz) signed distance grid, m
+    sdf_origin_m: object  # (3,) centre of voxel [0, 0, 0]
+    sdf_spacing_m: object  # () voxel edge
+    ray_directions_body: object  # (144, 3) depth ray directions, row-major 12 x 12 grid
+    collision_radius_m: object  # () radius of the drone's collision sphere
+    bounds_lo_m: object  # (3,) lower corner of the flight box
+    bounds_hi_m: object  # (3,) upper corner of the flight box
+
+
+def context_as(context: TaskContext, xp) -> TaskContext:
+    """The same context with every array converted by xp.asarray (e.g. for jax.numpy)."""
+    from mjquad.task.tracks import bank_as
+
+    return TaskContext(bank_as(context.bank, xp), *(xp.asarray(value) for value in context[1:]))
+
+
+class StepResult(NamedTuple):
+    state: TaskState
+    observation: object  # (N, obs size)
+    reward: object  # (N,)
+    terms: dict  # unscaled r_* by REWARD_TERMS, each (N,)
+    scaled_terms: dict  # c_* r_* by REWARD_TERMS, each (N,); they sum to reward
+    termination: Termination
+    checkpoints: CheckpointStore
+    info: dict  # further per-environment diagnostics, each (N,)
+
+
+def _sdf(context: TaskContext, points, xp):
+    return sdf_value(context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, points, xp)
+
+
+def _guidance(config: TaskConfig, context: TaskContext, track_id, position_m, xp):
+    """Closest guiding-path point and the furthest visible one for each environment."""
+    path = track_path(context.bank, track_id)  # (N, Pmax, ...)
+    _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp)
+    visible_m = furthest_visible_point(
+        path,
+        position_m,
+        arclength_m,
+        lambda points: _sdf(context, points, xp),
+        visibility_clearance_m(config, context),
+        config.visible_point_step_m,
+        config.visible_point_max_ahead_m,
+        xp,
+        los_step_m=config.visible_point_los_step_m,
+    )
+    return arclength_m, distance_m, visible_m
+
+
+def visibility_clearance_m(config: TaskConfig, context: TaskContext):
+    """Clearance (m) the line of sight to the visible path point must keep from obstacles.
+
+    The perception-aware task asks for a free line, with the sampling margin
+    `visible_line_clearance_m`; the privileged baseline asks for a straight line that fits the
+    whole drone (thesis §5.3): the collision radius on top of that margin.
+    """
+    if config.constrains_yaw:
+        return config.visible_line_clearance_m
+    return context.collision_radius_m + config.visible_line_clearance_m
+
+
+def _next_waypoint_position(bank: TrackBank, track_id, next_waypoint, xp):
+    """Position of each environment's next waypoint (the last one after success). (N, 3)."""
+    index = xp.clip(next_waypoint, 0, bank.waypoint_count[track_id] - 1)  # (N,)
+    return bank.waypoint_positions_m[track_id, index], index
+
+
+def _observe(config: TaskConfig, context: TaskContext, physics: PhysicsState, rotation,
+             next_waypoint_m, visible_m, depths_m, xp):
+    """Observation and pooled depth directions (world frame) for the current state."""
+    pooled, directions_body = pool_depths(
+        depths_m, context.ray_directions_body, config.depth_max_range_m, xp)
+    directions_world = xp.sum(rotation[..., None, :, :] * directions_body[..., None, :], axis=-1)
+    observation = build_observation(
+        config.observation, physics.position_m, rotation, physics.velocity_mps,
+        next_waypoint_m, visible_m, pooled, xp)
+    observation = xp.nan_to_num(observation, nan=0.0, posinf=0.0, neginf=0.0)
+    return observation, pooled, directions_world
+
+
+def begin_episodes(config: TaskConfig, context: TaskContext, start: EpisodeStart,
+                   depths_m, speed_limit_mps, xp=np):
+    """Task state and first observation of episodes starting at `start`.
+
+    depths_m: (N, 144) ray distances at the start state (ignored without depth);
+    speed_limit_mps: () or (N,) v_max for these episodes.
+    Returns (TaskState, observation (N, obs size)).
+    """
+    physics = PhysicsState(start.position_m, start.quaternion, start.velocity_mps,
+                           start.body_rates_radps, start.rotor_speeds_radps)
+    rotation = rotation_matrix_from_quaternion(physics.quaternion, xp)
+    arclength_m, _, visible_m = _guidance(config, context, start.track_id, physics.position_m, xp)
+    next_waypoint_m, _ = _next_waypoint_position(context.bank, start.track_id, start.next_waypoint,
+                                                 xp)
+    observation, _, _ = _observe(config, context, physics, rotation, next_waypoint_m, visible_m,
+                                 depths_m, xp)
+    num_envs = physics.position_m.shape[0]
+    state = TaskState(
+        track_id=start.track_id,
+        next_waypoint=start.next_waypoint,
+        prev_position_m=physics.position_m,
+        prev_arclength_m=arclength_m,
+        step_count=xp.zeros(num_envs, dtype=xp.int32),
+        speed_limit_mps=xp.zeros(num_envs, dtype=arclength_m.dtype) + speed_limit_mps,
+    )
+    return state, observation
+
+
+def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physics: PhysicsState,
+              depths_m, checkpoints: CheckpointStore, store_uniform, xp=np,
+              physics_ok=None) -> StepResult:
+    """Advance the task by one control step after the backend's physics substeps.
+
+    depths_m: (N, 144) ray distances (m, -1 for no hit) cast at the new state;
+    store_uniform: (N,) uniforms in [0, 1) for the checkpoint store draw;
+    physics_ok: optional bool (N,), False where the engine reported a failure (treated as a
+    non-finite state).
+    """
+    bank = context.bank
+    track_id = state.track_id
+    rotation = rotation_matrix_from_quaternion(physics.quaternion, xp)  # (N, 3, 3)
+    arclength_m, distance_m, visible_m = _guidance(config, context, track_id,
+                                                   physics.position_m, xp)
+
+    # Waypoint passing (eq. 3.20), only while a waypoint is left.
+    waypoint_m, waypoint_index = _next_waypoint_position(bank, track_id, state.next_waypoint, xp)
+    crossed, crossing_distance_m = waypoint_crossing(
+        state.prev_position_m, physics.position_m, waypoint_m,
+        bank.waypoint_directions[track_id, waypoint_index], bank.waypoint_tolerances_m[
+            track_id, waypoint_index], xp)
+    remaining = state.next_waypoint < bank.waypoint_count[track_id]
+    passed = crossed & remaining
+    next_waypoint = state.next_waypoint + passed.astype(xp.int32)
+    step_count = state.step_count + 1
+
+    finite = state_is_finite(
+        [physics.position_m, physics.quaternion, physics.velocity_mps, physics.body_rates_radps,
+         physics.rotor_speeds_radps], xp)
+    if physics_ok is not None:
+        finite = finite & physics_ok
+    termination = termination_flags(
+        position_m=physics.position_m,
+        sdf_at_position_m=_sdf(context, physics.position_m, xp),
+        collision_radius_m=context.collision_radius_m,
+        distance_to_path_m=distance_m,
+        d_gp_max_m=config.d_gp_max_m,
+        bounds_lo_m=context.bounds_lo_m,
+        bounds_hi_m=context.bounds_hi_m,
+        finite=finite,
+        next_waypoint=next_waypoint,
+        waypoint_count=bank.waypoint_count[track_id],
+        step_count=step_count,
+        max_episode_steps=config.max_episode_steps,
+        xp=xp,
+    )
+
+    next_waypoint_m, _ = _next_waypoint_position(bank, track_id, next_waypoint, xp)
+    observation, pooled, directions_world = _observe(
+        config, context, physics, rotation, next_waypoint_m, visible_m, depths_m, xp)
+
+    speed_mps = xp.linalg.norm(physics.velocity_mps, axis=-1)
+    terms = reward_terms(
+        progress_m=arclength_m - state.prev_arclength_m,
+        arclength_m=arclength_m,
+        distance_to_path_m=distance_m,
+        d_gp_max_m=config.d_gp_max_m,
+        speed_mps=speed_mps,
+        v_min_mps=config.v_min_mps,
+        v_max_mps=state.speed_limit_mps,
+        body_x_world=rotation[..., :, 0],
+        visible_point_rel_m=visible_m - physics.position_m,
+        waypoint_passed=passed,
+        waypoint_distance_m=crossing_distance_m,
+        waypoint_tolerance_m=bank.waypoint_tolerances_m[track_id, waypoint_index],
+        body_rates_radps=physics.body_rates_radps,
+        velocity_mps=physics.velocity_mps,
+        pooled_depths_m=pooled,
+        pooled_directions_world=directions_world,
+        crashed=termination.crashed,
+        non_finite=termination.non_finite,
+        constrains_yaw=config.constrains_yaw,
+        uses_depth=config.uses_depth,
+        xp=xp,
+    )
+    reward, scaled = scale_terms(
+        terms, config.reward, bank.path_length_m[track_id], state.step_count,
+        config.reduced_penalty_steps, config.reduced_penalty_factor, xp)
+
+    checkpoint_index = passed_checkpoint(bank, track_id, state.prev_arclength_m, arclength_m, xp)
+    checkpoints = record_checkpoints(
+        checkpoints, track_id, checkpoint_index, store_uniform,
+        config.checkpoint_store_probability, xp.logical_not(termination.terminated),
+        physics.position_m, physics.quaternion, physics.velocity_mps, physics.body_rates_radps,
+        physics.rotor_speeds_radps, next_waypoint, xp)
+
+    new_state = TaskState(
+        track_id=track_id,
+        next_waypoint=next_waypoint,
+        prev_position_m=physics.position_m,
+        prev_arclength_m=arclength_m,
+        step_count=step_count,
+        speed_limit_mps=state.speed_limit_mps,
+    )
+    info = {
+        "arclength_m": arclength_m,
+        "distance_to_path_m": distance_m,
+        "speed_mps": speed_mps,
+        "waypoint_passed": passed,
+        "waypoints_passed": next_waypoint,
+        "checkpoint_passed": checkpoint_index,
+    }
+    return StepResult(new_state, observation, reward, terms, scaled, termination, checkpoints,
+                      info)
+
+
+__all__ = [
+    "PhysicsState",
+    "TaskState",
+    "TaskContext",
+    "StepResult",
+    "context_as",
+    "begin_episodes",
+    "task_step",
+    "visibility_clearance_m",
+    "REWARD_TERMS",
+]

@@ -1,0 +1,89 @@
+"""Everything fixed about a task instance, loaded once: scene, tracks, platform, sensor, config.
+
+Both backends build their environments from a `TaskWorld`; they add only their own physics model
+(`mjquad.quad.model.build_model(world.scene.xml_path, world.platform, backend=..., camera=
+world.camera, timestep_s=world.config.physics_dt_s)`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from mjquad.quad.depth import ray_directions_body
+from mjquad.quad.model import DepthCameraConfig
+from mjquad.quad.params import Platform, load_platform
+from mjquad.scene import Scene, load_scene
+from mjquad.task.checkpoints import drag_range
+from mjquad.task.config import TaskConfig, default_task_config
+from mjquad.task.step import TaskContext
+from mjquad.task.tracks import TrackBank, TrackBankError, build_track_bank
+from mjquad.track import load_track
+
+
+@dataclass(frozen=True, eq=False)
+class TaskWorld:
+    """A scene with its tracks stacked into a bank, and the constants the task needs (NumPy)."""
+
+    config: TaskConfig
+    platform: Platform
+    scene: Scene
+    track_names: tuple  # (T,) names, in bank order
+    bank: TrackBank
+    context: TaskContext
+    enabled_tracks: np.ndarray  # (T,) bool: tracks that resets sample from
+    camera: DepthCameraConfig
+    hover_rotor_speed_radps: float
+    drag_low: np.ndarray  # (3,) N s/m
+    drag_high: np.ndarray  # (3,) N s/m
+
+
+def enabled_track_mask(bank: TrackBank, eval_mode: bool) -> np.ndarray:
+    """Tracks a reset may pick: the eval-enabled ones in evaluation, else the train-enabled ones.
+
+    When no track of the bank carries the flag (e.g. a single track flagged for neither), every
+    track is enabled: an environment built for one track flies that track.
+    """
+    flags = np.asarray(bank.eval if eval_mode else bank.train, dtype=bool)
+    return flags if flags.any() else np.ones_like(flags)
+
+
+def load_task_world(track_names: Sequence[str], config: TaskConfig | None = None,
+                    platform: Platform | None = None) -> TaskWorld:
+    """Load tracks (names or paths, one scene), their scene and SDF, and stack the tracks."""
+    config = config if config is not None else default_task_config()
+    platform = platform if platform is not None else load_platform()
+    tracks = [load_track(name) for name in track_names]
+    scenes = sorted({str(track.scene) for track in tracks})
+    if len(scenes) != 1:
+        raise TrackBankError(f"tracks {list(track_names)} must share one scene, got {scenes}")
+    scene = load_scene(scenes[0])
+    bank = build_track_bank(tracks, config.checkpoint_spacing_m)
+    camera = DepthCameraConfig(fovy_deg=config.depth_fov_deg, pitch_deg=config.depth_pitch_deg,
+                               max_range_m=config.depth_max_range_m)
+    context = TaskContext(
+        bank=bank,
+        sdf_values=scene.sdf.values,
+        sdf_origin_m=scene.sdf.origin,
+        sdf_spacing_m=np.asarray(scene.sdf.spacing_m),
+        ray_directions_body=ray_directions_body(camera),
+        collision_radius_m=np.asarray(platform.collision_radius_m),
+        bounds_lo_m=np.asarray(scene.flight_bounds_lo, dtype=np.float64),
+        bounds_hi_m=np.asarray(scene.flight_bounds_hi, dtype=np.float64),
+    )
+    drag_low, drag_high = drag_range(platform, config.randomize_drag)
+    return TaskWorld(
+        config=config,
+        platform=platform,
+        scene=scene,
+        track_names=tuple(track.name for track in tracks),
+        bank=bank,
+        context=context,
+        enabled_tracks=enabled_track_mask(bank, config.eval_mode),
+        camera=camera,
+        hover_rotor_speed_radps=float(platform.hover_rotor_speed_rad_s),
+        drag_low=drag_low,
+        drag_high=drag_high,
+    )

@@ -1,0 +1,158 @@
+"""Track bank padding, checkpoint placement, checkpoint store/reset statistics, track sampling."""
+
+import types
+
+import numpy as np
+import pytest
+
+from mjquad.task.checkpoints import (
+    ResetUniforms,
+    draw_reset_uniforms,
+    initial_checkpoint_store,
+    passed_checkpoint,
+    pick_enabled,
+    record_checkpoints,
+    sample_episode_starts,
+)
+from mjquad.task.tracks import TrackBankError, build_track_bank
+
+HOVER = 1700.0  # rad/s, any value: it is only copied around
+
+
+def make_track(name, path, waypoints, train=True, eval=False, scene="test", yaw=0.0):
+    waypoints = np.asarray(waypoints, dtype=float)
+    directions = np.diff(np.vstack([path[0], waypoints]), axis=0)
+    return types.SimpleNamespace(
+        name=name, scene=scene, start_position=np.asarray(path[0], float), start_yaw_rad=yaw,
+        start_velocity=np.zeros(3), waypoint_positions=waypoints, waypoint_directions=directions,
+        waypoint_tolerances_m=np.ones(len(waypoints)), guiding_path=np.asarray(path, float),
+        train=train, eval=eval)
+
+
+# An L-shaped track (10 m along +x, then 6 m along +y) and a straight one with one waypoint.
+L_TRACK = make_track("l", [[0, 0, 1], [10, 0, 1], [10, 6, 1]], [[10, 0, 1], [10, 6, 1]])
+STRAIGHT = make_track("straight", [[0, 0, 2], [5.5, 0, 2]], [[5.5, 0, 2]], train=False, eval=True)
+
+
+def test_checkpoints_every_metre_facing_along_the_path():
+    bank = build_track_bank([L_TRACK, STRAIGHT], checkpoint_spacing_m=1.0)
+    # L: checkpoints at 1..15 m (16 m to the last waypoint, minus one spacing).
+    assert list(bank.checkpoint_count) == [15, 4]
+    np.testing.assert_allclose(bank.checkpoint_position_m[0, 2], [3, 0, 1])
+    np.testing.assert_allclose(bank.checkpoint_position_m[0, 11], [10, 2, 1])
+    np.testing.assert_allclose(bank.checkpoint_yaw_rad[0, [2, 11]], [0.0, np.pi / 2])
+    # The first waypoint (10 m) counts as passed from the checkpoint at 10 m on.
+    np.testing.assert_array_equal(bank.checkpoint_next_waypoint[0, 8:11], [0, 1, 1])
+    np.testing.assert_allclose(bank.path_length_m, [16.0, 5.5])
+
+
+def test_tracks_are_padded_to_common_sizes():
+    bank = build_track_bank([L_TRACK, STRAIGHT])
+    assert bank.waypoint_positions_m.shape == (2, 2, 3)
+    assert list(bank.waypoint_count) == [2, 1]
+    np.testing.assert_allclose(bank.waypoint_positions_m[1, 1], [5.5, 0, 2])  # repeated last
+    assert bank.path.points.shape == (2, 3, 3)
+    assert bank.checkpoint_position_m.shape == (2, 15, 3)
+    np.testing.assert_array_equal(bank.train, [True, False])
+    np.testing.assert_array_equal(bank.eval, [False, True])
+
+
+def test_bank_rejects_mixed_scenes_and_too_short_paths():
+    with pytest.raises(TrackBankError, match="share a scene"):
+        build_track_bank([L_TRACK, make_track("x", [[0, 0, 1], [5, 0, 1]], [[5, 0, 1]],
+                                               scene="other")])
+    with pytest.raises(TrackBankError, match="'tiny'"):
+        build_track_bank([make_track("tiny", [[0, 0, 1], [1.5, 0, 1]], [[1.5, 0, 1]])])
+
+
+def test_passing_a_checkpoint_is_detected_forward_only():
+    bank = build_track_bank([L_TRACK])
+    track = np.zeros(4, dtype=np.int32)
+    index = passed_checkpoint(bank, track, np.array([2.95, 3.05, 2.2, 15.9]),
+                              np.array([3.02, 2.95, 2.9, 16.0]))
+    np.testing.assert_array_equal(index, [2, -1, -1, -1])  # 16 m is past the last checkpoint
+
+
+def test_store_probability_is_ten_percent_with_seeded_uniforms():
+    bank = build_track_bank([L_TRACK])
+    num_envs = 20000
+    store = initial_checkpoint_store(bank, num_envs, HOVER)
+    rng = np.random.default_rng(7)
+    uniforms = rng.random(num_envs)
+    position = np.tile([3.0, 0.3, 1.2], (num_envs, 1))
+    updated = record_checkpoints(
+        store, np.zeros(num_envs, np.int32), np.full(num_envs, 2, np.int32), uniforms, 0.1,
+        np.ones(num_envs, bool), position, np.tile([1.0, 0, 0, 0], (num_envs, 1)),
+        np.tile([4.0, 0, 0], (num_envs, 1)), np.zeros((num_envs, 3)),
+        np.full((num_envs, 4), 2000.0), np.zeros(num_envs, np.int32))
+    stored = np.all(updated.position_m[:, 0, 2] == position, axis=-1)
+    np.testing.assert_array_equal(stored, uniforms < 0.1)  # exactly the draws below 0.1
+    assert abs(stored.mean() - 0.1) < 4 * np.sqrt(0.1 * 0.9 / num_envs)
+    # Other checkpoints are untouched and the velocity came along.
+    np.testing.assert_array_equal(updated.position_m[:, 0, 3], store.position_m[:, 0, 3])
+    assert np.all(updated.velocity_mps[stored, 0, 2, 0] == 4.0)
+    # A crash step never stores.
+    crashed = record_checkpoints(
+        store, np.zeros(num_envs, np.int32), np.full(num_envs, 2, np.int32), uniforms, 0.1,
+        np.zeros(num_envs, bool), position, np.tile([1.0, 0, 0, 0], (num_envs, 1)),
+        np.tile([4.0, 0, 0], (num_envs, 1)), np.zeros((num_envs, 3)),
+        np.full((num_envs, 4), 2000.0), np.zeros(num_envs, np.int32))
+    np.testing.assert_array_equal(crashed.position_m, store.position_m)
+
+
+def test_reset_from_checkpoint_half_the_time_uniformly_over_checkpoints():
+    bank = build_track_bank([L_TRACK])
+    num_envs = 30000
+    store = initial_checkpoint_store(bank, num_envs, HOVER)
+    uniforms = draw_reset_uniforms(np.random.default_rng(11), num_envs)
+    start = sample_episode_starts(bank, store, uniforms, bank.train, 0.5, HOVER,
+                                  [0.2, 0.2, 0.3], [0.4, 0.5, 0.6])
+    fraction = start.from_checkpoint.mean()
+    assert abs(fraction - 0.5) < 4 * np.sqrt(0.25 / num_envs)
+    # Default starts are at the track start, at rest, level.
+    default = ~start.from_checkpoint
+    np.testing.assert_allclose(start.position_m[default], np.tile([0, 0, 1.0], (default.sum(), 1)))
+    # Checkpoint starts are hovers at the checkpoint path points, uniformly spread.
+    positions = start.position_m[start.from_checkpoint]
+    arclength = np.where(positions[:, 1] > 0, 10 + positions[:, 1], positions[:, 0])
+    counts = np.bincount(np.round(arclength).astype(int) - 1, minlength=15)
+    assert counts.shape == (15,)
+    expected = start.from_checkpoint.sum() / 15
+    assert np.all(np.abs(counts - expected) < 5 * np.sqrt(expected))
+    assert np.all(start.rotor_speeds_radps == HOVER)
+    # Drag within its range, uniform (mean at the centre).
+    assert np.all(start.drag_coefficients >= [0.2, 0.2, 0.3])
+    assert np.all(start.drag_coefficients <= [0.4, 0.5, 0.6])
+    np.testing.assert_allclose(start.drag_coefficients.mean(axis=0), [0.3, 0.35, 0.45], atol=0.01)
+
+
+def test_evaluation_resets_never_use_checkpoints_and_restore_stored_states():
+    bank = build_track_bank([L_TRACK])
+    store = initial_checkpoint_store(bank, 4, HOVER)
+    uniforms = ResetUniforms(track=np.zeros(4), from_checkpoint=np.array([0.0, 0.3, 0.6, 0.9]),
+                             checkpoint=np.full(4, 2.5 / 15), drag=np.zeros((4, 3)))
+    start = sample_episode_starts(bank, store, uniforms, bank.train, 0.0, HOVER,
+                                  np.zeros(3), np.zeros(3))
+    assert not start.from_checkpoint.any()
+    # A stored flying state comes back exactly, with its waypoint progress.
+    velocity = np.tile([3.0, 1.0, 0.0], (4, 1))
+    store = record_checkpoints(store, np.zeros(4, np.int32), np.full(4, 2, np.int32),
+                               np.zeros(4), 0.1, np.ones(4, bool), np.tile([3.0, 0.2, 1.0], (4, 1)),
+                               np.tile([0.0, 0, 0, 1.0], (4, 1)), velocity, np.ones((4, 3)),
+                               np.full((4, 4), 1234.0), np.full(4, 1, np.int32))
+    start = sample_episode_starts(bank, store, uniforms, bank.train, 0.5, HOVER,
+                                  np.zeros(3), np.zeros(3))
+    np.testing.assert_array_equal(start.from_checkpoint, [True, True, False, False])
+    np.testing.assert_allclose(start.velocity_mps[:2], velocity[:2])
+    np.testing.assert_allclose(start.rotor_speeds_radps[:2], 1234.0)
+    np.testing.assert_array_equal(start.next_waypoint, [1, 1, 0, 0])
+
+
+def test_track_sampling_uses_only_the_enabled_set_uniformly():
+    enabled = np.array([True, False, True, True, False, True, True])
+    uniforms = np.random.default_rng(5).random(50000)
+    picked = pick_enabled(enabled, uniforms)
+    counts = np.bincount(picked, minlength=7)
+    assert counts[1] == counts[4] == 0
+    np.testing.assert_allclose(counts[enabled] / 50000, 0.2, atol=0.01)
+    assert pick_enabled(enabled, np.array([0.9999999])) == 6

@@ -1,0 +1,79 @@
+"""TaskConfig: the thesis's values, fresh instances, the speed-limit schedule, bad input."""
+
+import dataclasses
+
+import pytest
+
+from mjquad.task.config import (
+    ObservationVariant,
+    TaskConfigError,
+    default_task_config,
+)
+
+
+def test_defaults_are_table_5_1_and_100_hz():
+    config = default_task_config()
+    c = config.reward
+    assert (c.progress, c.traveled_distance_per_path_length, c.waypoint) == (150.0, 0.008, 100.0)
+    assert (c.orientation, c.angular_velocity, c.velocity) == (-0.3, -0.5, -0.2)
+    assert (c.obstacle_avoidance, c.collision) == (0.1, -150.0)
+    assert config.v_min_mps == 0.5
+    assert config.control_dt_s == 0.01 and config.physics_substeps == 2
+    assert config.physics_dt_s == pytest.approx(0.005)
+    assert config.max_episode_steps == round(config.time_limit_s / 0.01)
+    assert config.checkpoint_spacing_m == 1.0
+    assert config.checkpoint_store_probability == 0.1
+    assert config.checkpoint_reset_probability == 0.5
+    assert config.reduced_penalty_steps == 30
+    assert config.observation == ObservationVariant.DEPTH
+
+
+def test_each_call_gives_a_fresh_config():
+    first = default_task_config()
+    changed = dataclasses.replace(first, v_min_mps=1.0)
+    assert default_task_config().v_min_mps == 0.5
+    assert changed.v_min_mps == 1.0
+    assert default_task_config() is not default_task_config()
+
+
+def test_speed_limit_is_5_for_the_first_half_then_rises_in_steps():
+    config = default_task_config()
+    assert config.speed_limit_mps(0.0) == 5.0
+    assert config.speed_limit_mps(0.499) == 5.0
+    later = [config.speed_limit_mps(p) for p in (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)]
+    assert later[0] > 5.0
+    assert all(b >= a for a, b in zip(later, later[1:]))
+    assert len(set(later)) >= 3  # "several steps"
+    assert config.speed_limit_mps() == 5.0  # training_progress defaults to 0
+    assert default_task_config(eval_mode=True).speed_limit_mps() == later[-1]
+    assert default_task_config(training_progress=0.7).speed_limit_mps() == config.speed_limit_mps(0.7)
+
+
+def test_variants_switch_depth_and_yaw_constraint():
+    assert default_task_config().uses_depth and default_task_config().constrains_yaw
+    no_depth = default_task_config(observation="no_depth")
+    assert not no_depth.uses_depth and no_depth.constrains_yaw
+    privileged = default_task_config(observation="privileged")
+    assert not privileged.uses_depth and not privileged.constrains_yaw
+
+
+def test_eval_mode_never_resets_from_checkpoints():
+    assert default_task_config().reset_probability == 0.5
+    assert default_task_config(eval_mode=True).reset_probability == 0.0
+
+
+@pytest.mark.parametrize(
+    "overrides, field",
+    [
+        ({"observation": "lidar"}, "observation"),
+        ({"control_dt_s": 0.0}, "control_dt_s"),
+        ({"physics_substeps": 0}, "physics_substeps"),
+        ({"checkpoint_store_probability": 1.5}, "checkpoint_store_probability"),
+        ({"speed_limit_schedule": ((0.2, 5.0),)}, "speed_limit_schedule"),
+        ({"d_gp_max_m": float("nan")}, "d_gp_max_m"),
+        ({"no_such_field": 1}, "no_such_field"),
+    ],
+)
+def test_bad_values_name_the_field(overrides, field):
+    with pytest.raises(TaskConfigError, match=field):
+        default_task_config(**overrides)

@@ -1,0 +1,169 @@
+"""The shared task step on a scripted flight: waypoint pass, crash where the SDF says, visible
+guiding-path point, truncation, checkpoint store, and NumPy vs JAX (jit) agreement."""
+
+import types
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjquad.task.checkpoints import EpisodeStart, initial_checkpoint_store
+from mjquad.task.config import default_task_config
+from mjquad.task.observation import yaw_quaternion
+from mjquad.task.step import PhysicsState, TaskContext, begin_episodes, context_as, task_step
+from mjquad.task.tracks import build_track_bank
+
+# The trunk sits off the 0.1 m SDF grid and the 0.04 m flight steps, so no test hinges on a tie.
+TRUNK_X_M, TRUNK_RADIUS_M, COLLISION_RADIUS_M = 8.013, 0.3, 0.25
+STEP_M = 0.04  # scripted flight: 4 m/s at 100 Hz
+HOVER = 1700.0
+
+
+def trunk_world():
+    """A straight 20 m track along +x at 1 m height and a vertical trunk standing on it."""
+    track = types.SimpleNamespace(
+        name="line", scene="synthetic", start_position=np.array([0.0, 0.0, 1.0]),
+        start_yaw_rad=0.0, start_velocity=np.zeros(3),
+        waypoint_positions=np.array([[5.0, 0, 1], [20.0, 0, 1]]),
+        waypoint_directions=np.array([[1.0, 0, 0], [1.0, 0, 0]]),
+        waypoint_tolerances_m=np.array([1.0, 1.0]),
+        guiding_path=np.array([[0.0, 0, 1], [10.0, 0, 1], [20.0, 0, 1]]), train=True, eval=True)
+    origin, spacing = np.array([-2.0, -3.0, -1.0]), 0.1
+    axes = [origin[i] + spacing * np.arange(n) for i, n in enumerate((241, 61, 41))]
+    x, y, _ = np.meshgrid(*axes, indexing="ij")
+    sdf = (np.hypot(x - TRUNK_X_M, y) - TRUNK_RADIUS_M).astype(np.float32)
+    # Rays: a 12 x 12 grid over +-45 degrees around body x (the task only needs their directions).
+    angles = np.deg2rad(np.linspace(41.25, -41.25, 12))
+    el, az = np.meshgrid(angles, angles, indexing="ij")
+    rays = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], -1)
+    bank = build_track_bank([track])
+    context = TaskContext(bank, sdf, origin, spacing, rays.reshape(144, 3), COLLISION_RADIUS_M,
+                          np.array([-2.0, -3.0, -1.0]), np.array([22.0, 3.0, 3.0]))
+    return context
+
+
+def start_at(position, num_envs=1):
+    return EpisodeStart(
+        track_id=np.zeros(num_envs, np.int32), position_m=np.tile(position, (num_envs, 1)),
+        quaternion=np.tile(yaw_quaternion(0.0), (num_envs, 1)), velocity_mps=np.zeros((num_envs, 3)),
+        body_rates_radps=np.zeros((num_envs, 3)), rotor_speeds_radps=np.full((num_envs, 4), HOVER),
+        next_waypoint=np.zeros(num_envs, np.int32), drag_coefficients=np.zeros((num_envs, 3)),
+        from_checkpoint=np.zeros(num_envs, bool))
+
+
+def physics_at(x_m, speed_mps=4.0):
+    return PhysicsState(np.array([[x_m, 0.0, 1.0]]), np.array([[1.0, 0, 0, 0]]),
+                        np.array([[speed_mps, 0.0, 0.0]]), np.zeros((1, 3)), np.full((1, 4), HOVER))
+
+
+NO_HITS = np.full((1, 144), -1.0)
+
+
+def scripted_flight(config, context, xp, step_fn=task_step, max_steps=400):
+    """Fly straight along +x; return per-step records until the episode ends."""
+    state, observation = begin_episodes(config, context, start_at([0.0, 0.0, 1.0]), NO_HITS, 5.0)
+    store = initial_checkpoint_store(context.bank, 1, HOVER)
+    if xp is jnp:
+        state, store = jax.tree_util.tree_map(jnp.asarray, (state, store))
+    records = [dict(observation=np.asarray(observation[0]))]
+    for k in range(1, max_steps):
+        result = step_fn(state, physics_at(k * STEP_M), NO_HITS, store, np.zeros(1))
+        state, store = result.state, result.checkpoints
+        records.append(dict(
+            x=k * STEP_M, observation=np.asarray(result.observation[0]),
+            reward=float(result.reward[0]),
+            terms={n: float(v[0]) for n, v in result.scaled_terms.items()},
+            flags={n: bool(v[0]) for n, v in result.termination._asdict().items()},
+            store=jax.tree_util.tree_map(np.asarray, store)))
+        if records[-1]["flags"]["terminated"] or records[-1]["flags"]["truncated"]:
+            break
+    return records
+
+
+def numpy_step(config, context):
+    return lambda state, physics, depths, store, u: task_step(
+        config, context, state, physics, depths, store, u, xp=np)
+
+
+def test_flight_passes_the_waypoint_and_crashes_where_the_sdf_says():
+    config = default_task_config()
+    context = trunk_world()
+    records = scripted_flight(config, context, np, numpy_step(config, context))
+    last = records[-1]
+    # Collision when the trunk surface is closer than the collision radius: x > 8.013 - 0.3 - 0.25.
+    assert last["flags"]["collision"] and last["flags"]["terminated"]
+    assert not last["flags"]["truncated"]
+    assert last["x"] == pytest.approx(7.48)
+    assert records[-2]["x"] == pytest.approx(7.44) and not records[-2]["flags"]["terminated"]
+    assert last["terms"]["collision"] == -150.0
+    # The waypoint at x = 5 is passed on the step that reaches its plane, dead centre.
+    waypoint_steps = [r for r in records[1:] if r["terms"]["waypoint"] != 0.0]
+    assert len(waypoint_steps) == 1
+    assert waypoint_steps[0]["x"] == pytest.approx(5.0)
+    assert waypoint_steps[0]["terms"]["waypoint"] == pytest.approx(100.0)
+    # Every step's reward is the sum of its reported terms.
+    for record in records[1:]:
+        assert record["reward"] == pytest.approx(sum(record["terms"].values()), abs=1e-9)
+    # Progress: 150 * 0.04 m per step at 4 m/s on the path, facing the visible point.
+    assert records[10]["terms"]["progress"] == pytest.approx(150.0 * STEP_M)
+
+
+def test_visible_point_stops_before_the_trunk_and_waypoint_is_relative():
+    config = default_task_config()
+    records = scripted_flight(config, trunk_world(), np,
+                              numpy_step(config, trunk_world()), max_steps=2)
+    first = records[0]["observation"]
+    np.testing.assert_allclose(first[12:15], [5.0, 0.0, 0.0])  # next waypoint - position
+    # Path samples every 0.5 m; a line of sight is blocked where the SDF drops below the 0.25 m
+    # sampling margin, i.e. past x = 8.013 - 0.3 - 0.25 = 7.463: 7.0 m is the last visible one.
+    np.testing.assert_allclose(first[15:18], [7.0, 0.0, 0.0])
+    np.testing.assert_allclose(first[18:34], 10.0)  # no hits: max range
+
+
+def test_hovering_is_truncated_at_the_time_limit_and_not_terminated():
+    config = default_task_config(time_limit_s=0.05)
+    context = trunk_world()
+    state, _ = begin_episodes(config, context, start_at([0.0, 0.0, 1.0]), NO_HITS, 5.0)
+    store = initial_checkpoint_store(context.bank, 1, HOVER)
+    for step in range(1, 6):
+        result = task_step(config, context, state, physics_at(0.0, speed_mps=0.0), NO_HITS, store,
+                           np.zeros(1))
+        state = result.state
+        assert bool(result.termination.truncated[0]) == (step == 5)
+        assert not bool(result.termination.terminated[0])
+    # Hovering below v_min: r_V = 20^(0.5 - 0), reduced by the first-steps factor.
+    assert result.scaled_terms["velocity"][0] == pytest.approx(-0.2 * 0.2 * 20.0**0.5)
+
+
+def test_passing_a_checkpoint_stores_the_state():
+    config = default_task_config()
+    context = trunk_world()
+    records = scripted_flight(config, context, np, numpy_step(config, context), max_steps=40)
+    store = records[-1]["store"]
+    # Checkpoint 0 (1 m) was passed at x = 1.0 with a zero store draw: it now holds that state.
+    np.testing.assert_allclose(store.position_m[0, 0, 0], [1.0, 0.0, 1.0])
+    np.testing.assert_allclose(store.velocity_mps[0, 0, 0], [4.0, 0.0, 0.0])
+    np.testing.assert_allclose(store.velocity_mps[0, 0, 1], 0.0)  # not reached yet
+
+
+# The progress term is 150 x a difference of float32 arclengths (~20 m, ulp 1.9e-6): its error
+# is a few times 150 * 1.9e-6, so rewards agree to 1e-3 absolute.
+REWARD_ATOL_FLOAT32 = 1e-3
+
+
+def test_numpy_and_jax_steps_agree_in_float32():
+    config = default_task_config()
+    context = trunk_world()
+    reference = scripted_flight(config, context, np, numpy_step(config, context))
+    jax_ctx = context_as(context, jnp)
+    jitted = jax.jit(lambda s, p, d, c, u: task_step(config, jax_ctx, s, p, d, c, u, xp=jnp))
+    candidate = scripted_flight(config, jax_ctx, jnp, jitted)
+    assert len(candidate) == len(reference)
+    for ours, theirs in zip(candidate, reference):
+        np.testing.assert_allclose(ours["observation"], theirs["observation"], rtol=1e-5, atol=1e-5)
+        if "reward" in theirs:
+            assert ours["flags"] == theirs["flags"]
+            assert ours["reward"] == pytest.approx(theirs["reward"], abs=REWARD_ATOL_FLOAT32)
+            for name, value in theirs["terms"].items():
+                assert ours["terms"][name] == pytest.approx(value, abs=REWARD_ATOL_FLOAT32), name

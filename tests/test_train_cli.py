@@ -1,0 +1,51 @@
+"""`mjquad train` options: documented --help, config file + overrides with typed, named errors."""
+
+import argparse
+
+import pytest
+
+from mjquad_train.cli import ConfigError, add_arguments, resolve_config
+
+
+def test_help_documents_every_option():
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    for action in parser._actions:
+        if action.option_strings and action.dest != "help":
+            assert action.help and len(action.help) > 10, action.option_strings
+    text = parser.format_help()
+    for option in ("--trainer", "--config", "--set", "--resume", "--checkpoint-every", "--data-parallel"):
+        assert option in text
+
+
+def test_file_then_overrides_then_flags(tmp_path):
+    config_file = tmp_path / "c.yaml"
+    config_file.write_text("num_envs: 256\nlearning_rate_start: 1\npolicy_hidden: [64, 64]\nseed: 3\n")
+    config = resolve_config("jax", config_file, ["num_envs=512", "clip_value_loss=true"], seed=9, total_steps=10**6)
+    assert (config.num_envs, config.seed, config.total_timesteps, config.clip_value_loss) == (512, 9, 10**6, True)
+    assert config.learning_rate_start == 1.0 and isinstance(config.learning_rate_start, float)
+    assert config.policy_hidden == (64, 64)
+    sb3 = resolve_config("sb3", None, ["n_steps=10", "n_envs=10", "batch_size=20"])
+    assert sb3.n_steps * sb3.n_envs == 100
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["num_env=3"], "unknown field 'num_env'"),
+        (["num_envs=many"], "field 'num_envs' = 'many' should be of type int"),
+        (["num_envs"], "expected KEY=VALUE"),
+        (["num_envs=true"], "field 'num_envs' = True should be of type int"),
+        (["num_minibatches=7"], "PPOConfig field 'num_minibatches' = 7"),
+    ],
+)
+def test_bad_overrides_name_the_field(overrides, message):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        resolve_config("jax", None, overrides)
+
+
+def test_bad_file_names_the_file(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match=r"bad\.yaml: expected a mapping"):
+        resolve_config("jax", bad, [])

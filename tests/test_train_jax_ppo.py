@@ -1,0 +1,80 @@
+"""JAX PPO: learns the point-reach task on a tiny budget; data-parallel shards give the same numbers."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import numpy as np
+
+from mjquad_train.jax_ppo import PPOConfig, make_train
+from mjquad_train.toy_env import PointReachGym, PointReachJax
+
+
+def mean_return(policy, episodes=40, seed=0):
+    """Deterministic return of a NumPy policy on the Gymnasium twin of the training env."""
+    env = PointReachGym()
+    returns = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        total, done = 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, _ = env.step(policy.act(obs))
+            total += reward
+            done = terminated or truncated
+        returns.append(total)
+    return float(np.mean(returns))
+
+
+def test_jax_ppo_learns_point_reach():
+    # Table 5.2 networks; 30 updates of 2,048 steps (~61k env steps) take ~20 s on 2 CPU cores.
+    config = PPOConfig(total_timesteps=64 * 32 * 30, num_envs=64, num_steps=32, num_minibatches=4,
+                       updates_per_chunk=10, learning_rate_start=1e-3, learning_rate_end=3e-4)
+    train = make_train(config, PointReachJax())
+    state = train.init(jax.random.PRNGKey(0))
+    before = mean_return(train.export_policy(state))
+    logs = []
+    state = train(None, lambda s, log: logs.append(log), state)
+    after = mean_return(train.export_policy(state))
+    assert train.env_steps(state) == config.total_timesteps
+    # An untrained policy (mean action ~0) stays put: return ~0. Reaching the goal from a random start
+    # earns the distance covered / 0.1 m plus 1; the best possible mean is about 10.
+    assert abs(before) < 1.0
+    assert after > before + 7.0, (before, after)
+    success = logs[-1]["episode/success"].sum() / logs[-1]["episode/count"].sum()
+    assert success > 0.9
+    assert np.isfinite(logs[-1]["loss/value"]).all()
+
+
+DATA_PARALLEL_SCRIPT = textwrap.dedent(
+    """
+    import jax, numpy as np
+    from mjquad_train.jax_ppo import PPOConfig, make_train
+    from mjquad_train.toy_env import PointReachJax
+    assert len(jax.devices()) == 2, jax.devices()
+    config = PPOConfig(total_timesteps=32 * 8 * 3, num_envs=32, num_steps=8, num_minibatches=4, update_epochs=2,
+                       num_shards=2, updates_per_chunk=3, policy_hidden=(32, 32), value_hidden=(32, 32))
+    results = []
+    for devices in (None, jax.devices()):  # two shards on one device (vmap), then one shard per device
+        train = make_train(config, PointReachJax(), devices)
+        state = train(jax.random.PRNGKey(7))
+        host = train.shard0(state)
+        leaves = jax.tree.leaves((host["params"], host["obs_stats"]))
+        results.append(np.concatenate([np.ravel(leaf) for leaf in leaves]))
+    fresh = make_train(config, PointReachJax())
+    start = np.concatenate([np.ravel(leaf) for leaf in jax.tree.leaves(fresh.shard0(fresh.init(jax.random.PRNGKey(7)))["params"])])
+    print("max_diff", float(np.abs(results[0] - results[1]).max()))
+    print("moved", float(np.abs(results[0][: start.size] - start).max()))
+    """
+)
+
+
+def test_two_devices_give_the_same_parameters_as_one_device_with_the_same_global_batch():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    result = subprocess.run([sys.executable, "-c", DATA_PARALLEL_SCRIPT], env=env, capture_output=True, text=True,
+                            timeout=240)
+    assert result.returncode == 0, result.stderr[-3000:]
+    values = dict(line.split() for line in result.stdout.splitlines() if line.startswith(("max_diff", "moved")))
+    assert float(values["moved"]) > 1e-3  # three updates changed the parameters...
+    assert float(values["max_diff"]) < 1e-5  # ...identically with shard_map over 2 devices and vmap on 1

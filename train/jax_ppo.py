@@ -1,0 +1,510 @@
+"""PPO in JAX for functional (MJX) environments: rollout, GAE, epochs and minibatches as nested
+lax.scans, K updates per jitted call, nothing leaving the device in between.
+
+The environment protocol: `env.observation_size`, `env.action_size` (actions in [-1, 1]),
+`env.reset(rng) -> State`, `env.step(State, action) -> State` for one environment (the trainer
+vmaps), where State has `obs (obs_size,)`, `reward ()`, `terminated ()`, `truncated ()`,
+`metrics {name: ()}` and `info` with `terminal_obs (obs_size,)` (the last observation of an episode
+that just ended; the env auto-resets) and optionally `train_progress ()` (overwritten here).
+
+Data parallelism: every leaf of the train state carries a leading shard axis S. One update is written
+for one shard and all-reduces through the named axis "data" (gradients, normalizer moments, advantage
+statistics, logged metrics). It runs either as `vmap(axis_name="data")` on one device (S shards
+emulated) or under `shard_map` over a mesh of S devices (one shard each, any number of hosts after
+`jax.distributed.initialize()`); both give the same numbers for the same seed and global batch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from jax.sharding import Mesh, PartitionSpec
+
+from mjquad.policy import Policy, normalize_obs
+from mjquad_train import networks
+from mjquad_train.gae import bootstrap_values, compute_gae
+from mjquad_train.normalizer import RunningStats, init_stats, merge_moments, update_stats
+
+AXIS = "data"  # name of the data-parallel axis (vmap or mesh)
+
+
+@dataclass
+class PPOConfig:
+    """Hyperparameters of JAX PPO (network sizes and learning rate from the thesis, Table 5.2)."""
+
+    total_timesteps: int = 600_000_000
+    """environment steps of the whole run, all environments together"""
+    num_envs: int = 8192
+    """parallel environments in total (split evenly over the data-parallel shards)"""
+    num_steps: int = 32
+    """rollout length per environment between two updates"""
+    update_epochs: int = 4
+    """passes over each rollout"""
+    num_minibatches: int = 16
+    """minibatches per epoch (global; each shard takes its part of every minibatch)"""
+    gamma: float = 0.99
+    """discount factor"""
+    gae_lambda: float = 0.95
+    """GAE lambda"""
+    clip_coef: float = 0.2
+    """PPO ratio clipping range"""
+    clip_value_loss: bool = False
+    """clip the value update to clip_coef around the rollout's value prediction"""
+    ent_coef: float = 0.0
+    """entropy bonus coefficient"""
+    vf_coef: float = 0.5
+    """value loss coefficient"""
+    max_grad_norm: float = 0.5
+    """global gradient norm clipping"""
+    learning_rate_start: float = 5e-4
+    """learning rate at the first update (decays linearly)"""
+    learning_rate_end: float = 3e-5
+    """learning rate at the last update"""
+    policy_hidden: tuple = (256, 256, 128)
+    """hidden layer sizes of the policy MLP"""
+    value_hidden: tuple = (512, 512, 256)
+    """hidden layer sizes of the value MLP"""
+    activation: str = "relu"
+    """hidden activation: relu or tanh"""
+    init_log_std: float = 0.0
+    """initial log standard deviation of the Gaussian policy (state independent)"""
+    normalize_obs: bool = True
+    """normalize observations with running mean/variance"""
+    obs_clip: float = 10.0
+    """clip normalized observations to +-obs_clip"""
+    obs_epsilon: float = 1e-8
+    """added to the variance before the square root"""
+    normalize_advantages: bool = True
+    """standardize advantages per minibatch"""
+    num_shards: int = 1
+    """data-parallel shards; with devices, one per device"""
+    updates_per_chunk: int = 10
+    """updates per jitted call; logging and checkpoints happen between calls"""
+    seed: int = 0
+    """random seed"""
+
+    def __post_init__(self):
+        self.policy_hidden = tuple(int(size) for size in self.policy_hidden)
+        self.value_hidden = tuple(int(size) for size in self.value_hidden)
+        checks = (
+            ("num_envs", self.num_envs % self.num_shards == 0, "must be divisible by num_shards"),
+            (
+                "num_minibatches",
+                (self.num_envs * self.num_steps) % self.num_minibatches == 0
+                and (self.num_envs // self.num_shards * self.num_steps) % self.num_minibatches == 0,
+                "must divide the samples per update of every shard",
+            ),
+            ("total_timesteps", self.total_timesteps >= self.num_envs * self.num_steps, "is less than one update"),
+            ("activation", self.activation in ("relu", "tanh"), "must be relu or tanh"),
+        )
+        for name, ok, message in checks:
+            if not ok:
+                raise ValueError(f"PPOConfig field '{name}' = {getattr(self, name)!r} {message}")
+
+    @property
+    def steps_per_update(self) -> int:
+        return self.num_envs * self.num_steps
+
+    @property
+    def num_updates(self) -> int:
+        return self.total_timesteps // self.steps_per_update
+
+
+class EpisodeTracker(NamedTuple):
+    """Per-environment sums of the episodes in progress."""
+
+    episode_return: jax.Array  # (N,)
+    length: jax.Array  # (N,)
+    reward_terms: dict  # {"reward/<term>": (N,)}
+
+
+class TrainState(NamedTuple):
+    """Everything one shard carries between updates (a leading (S,) axis in front of all of it)."""
+
+    params: dict  # networks.init_actor_critic; identical on all shards
+    opt_state: Any  # optax state; identical on all shards
+    obs_stats: RunningStats  # identical on all shards
+    update_step: jax.Array  # () int32
+    rng: jax.Array  # (2,) uint32, different per shard
+    env_state: Any  # (N/S, ...) batched env State
+    episodes: EpisodeTracker
+
+
+class Transition(NamedTuple):
+    obs_norm: jax.Array  # (N, obs_size) normalized with the statistics of the rollout's start
+    action: jax.Array  # (N, A) unclipped Gaussian sample
+    log_prob: jax.Array  # (N,)
+    value: jax.Array  # (N,)
+    reward: jax.Array  # (N,)
+    terminated: jax.Array  # (N,) float
+    done: jax.Array  # (N,) float, terminated or truncated
+    terminal_value: jax.Array  # (N,) V(terminal_obs), used where done and not terminated
+
+
+def _replace(state, **changes):
+    """Replace fields of an env State, whether a flax/chex struct, a NamedTuple or a dataclass."""
+    if hasattr(state, "replace"):
+        return state.replace(**changes)
+    if hasattr(state, "_replace"):
+        return state._replace(**changes)
+    return dataclasses.replace(state, **changes)
+
+
+def _with_train_progress(env_state, progress):
+    if "train_progress" not in env_state.info:
+        return env_state
+    info = dict(env_state.info)
+    info["train_progress"] = jnp.full_like(info["train_progress"], progress)
+    return _replace(env_state, info=info)
+
+
+def _is_reward_term(name: str) -> bool:
+    return name.startswith("reward/")
+
+
+class JaxPPO:
+    """A compiled PPO trainer for one config and env; see `make_train`."""
+
+    def __init__(self, config: PPOConfig, env, devices=None):
+        self.config = config
+        self.env = env
+        self.obs_size = int(env.observation_size)
+        self.action_size = int(env.action_size)
+        self.envs_per_shard = config.num_envs // config.num_shards
+        self.minibatch_size = self.envs_per_shard * config.num_steps // config.num_minibatches
+        gradient_steps = max(config.num_updates, 1) * config.update_epochs * config.num_minibatches
+        self.learning_rate = optax.linear_schedule(config.learning_rate_start, config.learning_rate_end, gradient_steps)
+        self.optimizer = optax.chain(
+            optax.clip_by_global_norm(config.max_grad_norm),
+            optax.adam(self.learning_rate, eps=1e-5),
+        )
+        self.mesh = None
+        if devices is not None:
+            devices = list(devices)
+            if len(devices) != config.num_shards:
+                raise ValueError(
+                    f"PPOConfig field 'num_shards' = {config.num_shards} must equal the number of devices ({len(devices)})"
+                )
+            self.mesh = Mesh(np.array(devices), (AXIS,))
+        self._init = self._parallel(self._init_shard)
+        self._chunks = {}
+
+    # ----- running a per-shard function on all shards -----
+    def _parallel(self, shard_fn: Callable):
+        """jit(fn) over the leading shard axis of every argument and result."""
+        if self.mesh is None:
+            return jax.jit(jax.vmap(shard_fn, axis_name=AXIS))
+
+        def one_shard_per_device(*args):
+            squeezed = jax.tree.map(lambda x: x[0], args)
+            return jax.tree.map(lambda x: x[None], shard_fn(*squeezed))
+
+        spec = PartitionSpec(AXIS)
+        return jax.jit(
+            jax.shard_map(one_shard_per_device, mesh=self.mesh, in_specs=spec, out_specs=spec, check_vma=False)
+        )
+
+    def _broadcast(self, tree):
+        """Give every leaf a leading shard axis with S identical copies."""
+        shards = self.config.num_shards
+        return jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x), (shards, *jnp.shape(x))), tree)
+
+    # ----- per-shard building blocks -----
+    def _normalize(self, stats: RunningStats, obs):
+        if not self.config.normalize_obs:
+            return obs
+        return normalize_obs(obs, stats.mean, stats.var, self.config.obs_epsilon, self.config.obs_clip, jnp)
+
+    def _init_shard(self, rng):
+        shard = jax.lax.axis_index(AXIS)
+        params_key, _ = jax.random.split(rng)  # the same on every shard
+        env_key = jax.random.fold_in(rng, shard + 1)
+        cfg = self.config
+        params = networks.init_actor_critic(
+            params_key, self.obs_size, self.action_size, cfg.policy_hidden, cfg.value_hidden, cfg.init_log_std
+        )
+        env_key, reset_key = jax.random.split(env_key)
+        env_state = jax.vmap(self.env.reset)(jax.random.split(reset_key, self.envs_per_shard))
+        zeros = jnp.zeros(self.envs_per_shard)
+        episodes = EpisodeTracker(
+            zeros, zeros, {name: zeros for name in env_state.metrics if _is_reward_term(name)}
+        )
+        return TrainState(
+            params=params,
+            opt_state=self.optimizer.init(params),
+            obs_stats=init_stats(self.obs_size),
+            update_step=jnp.zeros((), jnp.int32),
+            rng=env_key,
+            env_state=env_state,
+            episodes=episodes,
+        )
+
+    def _rollout(self, state: TrainState):
+        """num_steps environment steps of all envs of the shard. Returns (state, transitions, log sums)."""
+        cfg = self.config
+        params, stats = state.params, state.obs_stats
+        progress = state.update_step.astype(jnp.float32) / max(cfg.num_updates, 1)
+        policy_log_std = params["policy"]["log_std"]
+
+        def step(carry, _):
+            env_state, episodes, rollout_stats, log_sums, rng = carry
+            rng, noise_key = jax.random.split(rng)
+            obs_norm = self._normalize(stats, env_state.obs)  # (N, obs_size)
+            mean = networks.policy_mean(params["policy"], obs_norm, cfg.activation)  # (N, A)
+            action = mean + jnp.exp(policy_log_std) * jax.random.normal(noise_key, mean.shape)
+            log_prob = networks.gaussian_log_prob(mean, policy_log_std, action)
+            value = networks.value(params["value"], obs_norm, cfg.activation)
+            next_state = jax.vmap(self.env.step)(
+                _with_train_progress(env_state, progress), jnp.clip(action, -1.0, 1.0)
+            )
+            terminal_obs_norm = self._normalize(stats, next_state.info["terminal_obs"])
+            terminal_value = networks.value(params["value"], terminal_obs_norm, cfg.activation)
+            terminated = next_state.terminated.astype(jnp.float32)
+            done = jnp.maximum(terminated, next_state.truncated.astype(jnp.float32))
+            episodes, log_sums = self._track_episodes(episodes, log_sums, next_state, done)
+            rollout_stats = update_stats(rollout_stats, env_state.obs)
+            transition = Transition(
+                obs_norm, action, log_prob, value, next_state.reward.astype(jnp.float32), terminated, done, terminal_value
+            )
+            return (next_state, episodes, rollout_stats, log_sums, rng), transition
+
+        log_sums = self._empty_log_sums(state.env_state.metrics)
+        carry = (state.env_state, state.episodes, init_stats(self.obs_size), log_sums, state.rng)
+        (env_state, episodes, rollout_stats, log_sums, rng), transitions = jax.lax.scan(
+            step, carry, None, length=cfg.num_steps
+        )
+        last_value = networks.value(params["value"], self._normalize(stats, env_state.obs), cfg.activation)
+        state = state._replace(env_state=env_state, episodes=episodes, rng=rng)
+        return state, transitions, last_value, rollout_stats, log_sums
+
+    @staticmethod
+    def _empty_log_sums(metrics):
+        sums = {"episode/count": jnp.zeros(()), "episode/return": jnp.zeros(()), "episode/length": jnp.zeros(())}
+        sums.update({f"episode/{name}": jnp.zeros(()) for name in metrics})
+        return sums
+
+    @staticmethod
+    def _track_episodes(episodes: EpisodeTracker, log_sums, next_state, done):
+        """Add this step to the running episodes; move finished ones into the log sums.
+
+        Reward terms are summed over the episode; other metrics (success, speed, waypoints) are
+        the value reported at the episode's last step.
+        """
+        episode_return = episodes.episode_return + next_state.reward
+        length = episodes.length + 1.0
+        terms = {name: total + next_state.metrics[name] for name, total in episodes.reward_terms.items()}
+        log_sums = dict(log_sums)
+        log_sums["episode/count"] += done.sum()
+        log_sums["episode/return"] += (episode_return * done).sum()
+        log_sums["episode/length"] += (length * done).sum()
+        for name, value in next_state.metrics.items():
+            finished_value = terms[name] if _is_reward_term(name) else value
+            log_sums[f"episode/{name}"] += (finished_value * done).sum()
+        keep = 1.0 - done
+        episodes = EpisodeTracker(
+            episode_return * keep, length * keep, {name: total * keep for name, total in terms.items()}
+        )
+        return episodes, log_sums
+
+    def _loss(self, params, batch: Transition, advantages, returns):
+        cfg = self.config
+        mean = networks.policy_mean(params["policy"], batch.obs_norm, cfg.activation)
+        log_std = params["policy"]["log_std"]
+        log_prob = networks.gaussian_log_prob(mean, log_std, batch.action)
+        log_ratio = log_prob - batch.log_prob
+        ratio = jnp.exp(log_ratio)
+        clipped_ratio = jnp.clip(ratio, 1.0 - cfg.clip_coef, 1.0 + cfg.clip_coef)
+        policy_loss = -jnp.minimum(ratio * advantages, clipped_ratio * advantages).mean()
+
+        new_value = networks.value(params["value"], batch.obs_norm, cfg.activation)
+        value_loss = (new_value - returns) ** 2
+        if cfg.clip_value_loss:
+            clipped_value = batch.value + jnp.clip(new_value - batch.value, -cfg.clip_coef, cfg.clip_coef)
+            value_loss = jnp.maximum(value_loss, (clipped_value - returns) ** 2)
+        value_loss = 0.5 * value_loss.mean()
+        entropy = networks.gaussian_entropy(log_std)
+        total = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
+        diagnostics = {
+            "loss/policy": policy_loss,
+            "loss/value": value_loss,
+            "loss/entropy": entropy,
+            "loss/approx_kl": ((ratio - 1.0) - log_ratio).mean(),
+            "loss/clip_fraction": (jnp.abs(ratio - 1.0) > cfg.clip_coef).mean(),
+        }
+        return total, diagnostics
+
+    def _minibatch_step(self, carry, minibatch):
+        params, opt_state = carry
+        batch, advantages, returns = minibatch
+        if self.config.normalize_advantages:
+            # Statistics of the global minibatch (all shards' parts), so sharding does not change the math.
+            mean = jax.lax.pmean(advantages.mean(), AXIS)
+            var = jax.lax.pmean(((advantages - mean) ** 2).mean(), AXIS)
+            advantages = (advantages - mean) / (jnp.sqrt(var) + 1e-8)
+        grads, diagnostics = jax.grad(self._loss, has_aux=True)(params, batch, advantages, returns)
+        grads = jax.lax.pmean(grads, AXIS)
+        updates, opt_state = self.optimizer.update(grads, opt_state, params)
+        params = optax.apply_updates(params, updates)
+        return (params, opt_state), diagnostics
+
+    def _update_shard(self, state: TrainState, _=None):
+        """One PPO update: rollout, normalizer merge, GAE, epochs of minibatch SGD. Returns (state, log)."""
+        cfg = self.config
+        state, transitions, last_value, rollout_stats, log_sums = self._rollout(state)
+        next_values = jnp.concatenate([transitions.value[1:], last_value[None]], axis=0)  # (T, N)
+        successor_values = bootstrap_values(next_values, transitions.terminal_value, transitions.done)
+        advantages, returns = compute_gae(
+            transitions.reward, transitions.value, successor_values, transitions.terminated, transitions.done,
+            cfg.gamma, cfg.gae_lambda,
+        )
+        # Merge this rollout's observation moments of all shards into the running statistics.
+        global_mean = jax.lax.pmean(rollout_stats.mean, AXIS)
+        global_var = jax.lax.pmean(rollout_stats.var + (rollout_stats.mean - global_mean) ** 2, AXIS)
+        obs_stats = merge_moments(state.obs_stats, global_mean, global_var, jax.lax.psum(rollout_stats.count, AXIS))
+
+        samples = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), (transitions, advantages, returns))
+
+        def epoch(carry, epoch_key):
+            order = jax.random.permutation(epoch_key, self.envs_per_shard * cfg.num_steps)
+            minibatches = jax.tree.map(
+                lambda x: x[order].reshape(cfg.num_minibatches, self.minibatch_size, *x.shape[1:]), samples
+            )
+            return jax.lax.scan(self._minibatch_step, carry, minibatches)
+
+        rng, shuffle_key = jax.random.split(state.rng)
+        (params, opt_state), diagnostics = jax.lax.scan(
+            epoch, (state.params, state.opt_state), jax.random.split(shuffle_key, cfg.update_epochs)
+        )
+        log = {name: jax.lax.pmean(value.mean(), AXIS) for name, value in diagnostics.items()}
+        log.update({name: jax.lax.psum(value, AXIS) for name, value in log_sums.items()})
+        log["learning_rate"] = self.learning_rate(state.update_step * cfg.update_epochs * cfg.num_minibatches)
+        state = state._replace(
+            params=params, opt_state=opt_state, obs_stats=obs_stats, update_step=state.update_step + 1, rng=rng
+        )
+        return state, log
+
+    def _chunk(self, num_updates: int):
+        if num_updates not in self._chunks:
+
+            def chunk_shard(state):
+                return jax.lax.scan(self._update_shard, state, None, length=num_updates)
+
+            self._chunks[num_updates] = self._parallel(chunk_shard)
+        return self._chunks[num_updates]
+
+    # ----- host-side API -----
+    def init(self, rng, restored: dict | None = None) -> TrainState:
+        """Fresh train state from a PRNG key (2,) uint32, or one continuing `restored`
+        ({"params", "opt_state", "obs_stats", "update_step", "rng"} of one shard, e.g. a checkpoint)."""
+        if restored is not None:
+            rng = jax.random.fold_in(jnp.asarray(restored["rng"]), int(restored["update_step"]))
+        state = self._init(self._broadcast(rng))
+        if restored is None:
+            return state
+        carried = {name: restored[name] for name in ("params", "opt_state", "obs_stats")}
+        carried["update_step"] = jnp.asarray(restored["update_step"], jnp.int32)
+        return state._replace(**self._broadcast(carried))
+
+    def run_chunk(self, state: TrainState, num_updates: int | None = None):
+        """Run `num_updates` (default updates_per_chunk) updates in one jitted call.
+
+        Returns (state, log) with log {name: (num_updates,) NumPy array}: loss diagnostics, the
+        learning rate and the sums "episode/count", "episode/return", "episode/<metric>" of the
+        episodes that ended in each update.
+        """
+        state, log = self._chunk(num_updates or self.config.updates_per_chunk)(state)
+        return state, {name: first_shard(value) for name, value in log.items()}
+
+    def shard0(self, state: TrainState) -> dict:
+        """Host copies of the replicated parts of the state (for checkpoints and export)."""
+        return {
+            "params": jax.tree.map(first_shard, state.params),
+            "opt_state": jax.tree.map(first_shard, state.opt_state),
+            "obs_stats": jax.tree.map(first_shard, state.obs_stats),
+            "update_step": first_shard(state.update_step),
+            "rng": first_shard(state.rng),
+        }
+
+    def checkpoint_template(self) -> dict:
+        """Shapes and dtypes of `shard0`'s result, without computing anything (checkpoint loading)."""
+
+        def build():
+            cfg = self.config
+            params = networks.init_actor_critic(
+                jax.random.PRNGKey(0), self.obs_size, self.action_size, cfg.policy_hidden, cfg.value_hidden, cfg.init_log_std
+            )
+            return {
+                "params": params,
+                "opt_state": self.optimizer.init(params),
+                "obs_stats": init_stats(self.obs_size),
+                "update_step": jnp.zeros((), jnp.int32),
+                "rng": jax.random.PRNGKey(0),
+            }
+
+        return jax.eval_shape(build)
+
+    def env_steps(self, state: TrainState) -> int:
+        return int(first_shard(state.update_step)) * self.config.steps_per_update
+
+    def export_policy(self, state: TrainState, env_config=None, platform_params=None, metadata=None) -> Policy:
+        """The NumPy policy of the current parameters and normalizer."""
+        host = self.shard0(state)
+        return policy_from_params(host["params"], host["obs_stats"], self.config, env_config, platform_params, metadata)
+
+    def __call__(self, rng, on_chunk: Callable | None = None, state: TrainState | None = None):
+        """Train to total_timesteps from `state` (or a fresh one from rng); on_chunk(state, log) runs
+        between jitted chunks. Returns the final state."""
+        if state is None:
+            state = self.init(rng)
+        remaining = self.config.num_updates - int(first_shard(state.update_step))
+        while remaining > 0:
+            num_updates = min(self.config.updates_per_chunk, remaining)
+            state, log = self.run_chunk(state, num_updates)
+            remaining -= num_updates
+            if on_chunk is not None:
+                on_chunk(state, log)
+        return state
+
+
+def first_shard(value) -> np.ndarray:
+    """The first shard's slice of a leaf with a leading shard axis, as NumPy (works across hosts)."""
+    return np.asarray(value.addressable_shards[0].data[0])
+
+
+def policy_from_params(params, obs_stats, config: PPOConfig, env_config=None, platform_params=None, metadata=None):
+    """Build the exported NumPy Policy from host parameters and normalizer statistics."""
+    layers = [(np.asarray(layer["weight"]), np.asarray(layer["bias"])) for layer in params["policy"]["layers"]]
+    obs_size = layers[0][0].shape[0]
+    if config.normalize_obs:
+        mean, var = np.asarray(obs_stats.mean), np.asarray(obs_stats.var)
+        epsilon, clip = config.obs_epsilon, config.obs_clip
+    else:  # identity normalization
+        mean, var, epsilon, clip = np.zeros(obs_size), np.ones(obs_size), 0.0, math.inf
+    return Policy(
+        layers=layers,
+        activation=config.activation,
+        log_std=np.asarray(params["policy"]["log_std"]),
+        obs_mean=mean,
+        obs_var=var,
+        obs_epsilon=epsilon,
+        obs_clip=clip,
+        env_config=env_config or {},
+        platform_params=platform_params or {},
+        metadata={"trainer": "jax_ppo", **(metadata or {})},
+    )
+
+
+def make_train(config: PPOConfig, env, devices=None) -> JaxPPO:
+    """purejaxrl-style entry point: `train = make_train(config, env); state = train(rng)`.
+
+    devices: None to run all config.num_shards shards on the default device (vmap), or a list of
+    config.num_shards devices (e.g. jax.devices()) to place one shard on each.
+    """
+    return JaxPPO(config, env, devices)
