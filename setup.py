@@ -13,7 +13,7 @@ import importlib.util
 import os
 import shutil
 
-from setuptools import Extension, setup
+from setuptools import Extension, find_packages, setup
 from setuptools.command.build_py import build_py
 
 DATA_DIRS = ("models", "tracks", "policies")
@@ -54,16 +54,7 @@ ctbr_plugin = Extension(
 )
 
 setup(
-    packages=[
-        "mjquad",
-        "mjquad.quad",
-        "mjquad.scene",
-        "mjquad.sdf",
-        "mjquad.track",
-        "mjquad.task",
-        "mjquad.backends",
-        "mjquad_train",
-    ],
+    packages=find_packages(include=["mjquad", "mjquad.*"]) + ["mjquad_train"],
     package_dir={"mjquad_train": "train"},
     ext_modules=[ctbr_plugin],
     cmdclass={"build_py": BuildPyWithData},

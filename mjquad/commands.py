@@ -1,0 +1,192 @@
+"""Top-level subcommands: eval, compare, render, demo and train.
+
+  mjquad eval    --policy P --track T [--runs 30] [--seed S] [--out DIR]
+  mjquad compare [--tracks T ...] [--methods M ...] [--runs 30] [--out DIR]
+  mjquad render  --policy P --track T -o flight.mp4 [--plot traj.png]
+  mjquad demo    [--out DIR]
+  mjquad train   ...   (the trainer, mjquad_train.cli)
+
+P is a policy .npz file or a baseline name ("polynomial"). Rendering needs an OpenGL context:
+`import mjquad` selects headless EGL on Linux machines without a display (see mjquad/__init__.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+DEMO_TRACK = "forest_0"
+DEMO_POLICY_NAMES = ("forest_0.npz", "forest.npz")
+
+
+def _add_eval(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "eval", help="fly a policy or baseline N times on a track and summarize",
+        description="Episodes from the track start (eval mode: no checkpoint resets, drag "
+                    "randomized per run; run i is seeded with seed + i, so a seed reproduces "
+                    "the evaluation).")
+    parser.add_argument("--policy", required=True, help="policy .npz file or baseline name (polynomial)")
+    parser.add_argument("--track", required=True, help="track name or .yaml path")
+    parser.add_argument("--runs", type=int, default=30, help="number of runs (default 30)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of run 0 (default 0)")
+    parser.add_argument("--out", type=Path, help="folder for runs.csv, evaluation.json, summary.md")
+    parser.add_argument("--threads", type=int, default=0, help="physics threads (0: all CPUs)")
+    parser.set_defaults(func=run_eval)
+
+
+def run_eval(args) -> int:
+    from mjquad.evaluation import evaluate
+    from mjquad.evaluation.report import crash_lines, markdown_summary, write_evaluation
+
+    evaluation = evaluate(args.policy, args.track, runs=args.runs, seed=args.seed,
+                          nthread=args.threads)
+    print(markdown_summary([evaluation.summary]), end="")
+    for line in crash_lines(evaluation.summary):
+        print("  " + line)
+    if args.out is not None:
+        paths = write_evaluation(args.out, evaluation.summary, evaluation.runs)
+        print("wrote " + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
+def _add_compare(subparsers) -> None:
+    from mjquad.evaluation.compare import DEFAULT_METHODS, DEFAULT_TRACKS
+
+    parser = subparsers.add_parser(
+        "compare", help="Table 5.3: best of N and success rate per track and method",
+        description="Methods: polynomial, min_time_rl (<track>.privileged.npz), no_depth "
+                    "(<track>.no_depth.npz), ours (<track>.npz), looked up in --policy-dir and "
+                    "the shipped policies folder, or NAME=PATTERN with {track}. Missing policy "
+                    "files are reported as 'not trained'.")
+    parser.add_argument("--tracks", nargs="+", default=list(DEFAULT_TRACKS), help="track names")
+    parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS), help="methods")
+    parser.add_argument("--runs", type=int, default=30, help="runs per track and method")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--policy-dir", type=Path, action="append", default=[],
+                        help="folder with trained policy files (repeatable)")
+    parser.add_argument("--out", type=Path, default=Path("comparison"),
+                        help="folder for comparison.md, comparison.csv, comparison.png")
+    parser.add_argument("--threads", type=int, default=0, help="physics threads (0: all CPUs)")
+    parser.set_defaults(func=run_compare)
+
+
+def run_compare(args) -> int:
+    from mjquad.evaluation.compare import compare, markdown_table, write_csv
+    from mjquad.evaluation.plots import comparison_figure
+
+    def progress(track, method, summary):
+        shown = "not trained" if summary is None else (
+            f"success {summary.success_rate:.0%}, best "
+            + ("–" if summary.best_time_s is None else f"{summary.best_time_s:.2f} s"))
+        print(f"{track:>20} {method:>12}: {shown}", flush=True)
+
+    comparison = compare(args.tracks, args.methods, runs=args.runs, seed=args.seed,
+                         policy_dirs=args.policy_dir, nthread=args.threads, progress=progress)
+    table = markdown_table(comparison, args.runs)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "comparison.md").write_text(table)
+    write_csv(args.out / "comparison.csv", comparison)
+    comparison_figure(comparison, args.out / "comparison.png")
+    print(table)
+    print(f"wrote {args.out / 'comparison.md'}, comparison.csv, comparison.png")
+    return 0
+
+
+def _add_render(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "render", help="video of one flight (chase + onboard camera) and a trajectory plot")
+    parser.add_argument("--policy", required=True, help="policy .npz file or baseline name")
+    parser.add_argument("--track", required=True, help="track name or .yaml path")
+    parser.add_argument("-o", "--output", type=Path, default=Path("flight.mp4"),
+                        help="video file (.mp4, or .gif)")
+    parser.add_argument("--plot", type=Path, help="also write the trajectory/telemetry figure")
+    parser.add_argument("--width", type=int, default=480, help="pixels of each view")
+    parser.add_argument("--height", type=int, default=360)
+    parser.add_argument("--fps", type=float, default=30.0)
+    parser.add_argument("--seconds", type=float, help="stop after this much flight time")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.set_defaults(func=run_render)
+
+
+def run_render(args) -> int:
+    from mjquad.render import render_flight
+
+    rendered = render_flight(args.policy, args.track, args.output, width=args.width,
+                             height=args.height, fps=args.fps, max_seconds=args.seconds,
+                             seed=args.seed, plot=args.plot)
+    log = rendered.log
+    print(f"{log.pilot} on {log.track}: {log.outcome[0]} after {log.time_s[log.end_step[0]]:.2f} s;"
+          f" wrote {rendered.video_path} ({len(rendered.frames)} frames)"
+          + (f" and {args.plot}" if args.plot else ""))
+    return 0
+
+
+def _add_demo(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "demo", help="fly the shipped forest policy: evaluation row, video and plot")
+    parser.add_argument("--out", type=Path, default=Path("demo"), help="output folder")
+    parser.add_argument("--runs", type=int, default=10, help="evaluation runs (default 10)")
+    parser.set_defaults(func=run_demo)
+
+
+def shipped_demo_policy() -> Path | None:
+    """The shipped forest policy file, or None when no trained policy ships."""
+    from mjquad.paths import policies_dir
+
+    try:
+        folder = policies_dir()
+    except FileNotFoundError:
+        return None
+    return next((folder / name for name in DEMO_POLICY_NAMES if (folder / name).is_file()), None)
+
+
+def run_demo(args) -> int:
+    from mjquad.evaluation import evaluate
+    from mjquad.evaluation.report import markdown_summary
+    from mjquad.render import render_flight
+
+    policy = shipped_demo_policy()
+    if policy is None:
+        print("No trained forest policy ships with this installation yet (looked for "
+              f"{' or '.join(DEMO_POLICY_NAMES)} in the policies folder). Flying the POLYNOMIAL "
+              "BASELINE instead (minimum-snap + SE(3) controller, full state, no perception).")
+        pilot_spec = "polynomial"
+    else:
+        print(f"Flying the shipped policy {policy}.")
+        pilot_spec = str(policy)
+    evaluation = evaluate(pilot_spec, DEMO_TRACK, runs=args.runs, seed=0)
+    print(markdown_summary([evaluation.summary]), end="")
+    args.out.mkdir(parents=True, exist_ok=True)
+    rendered = render_flight(pilot_spec, DEMO_TRACK, args.out / "flight.mp4",
+                             plot=args.out / "trajectory.png")
+    print(f"wrote {rendered.video_path} and {args.out / 'trajectory.png'}")
+    return 0
+
+
+def _add_train(subparsers) -> None:
+    parser = subparsers.add_parser("train", help="train a policy (JAX PPO on MJX or SB3 PPO)",
+                                   add_help=True)
+    try:
+        import mjquad_train.cli as trainer_cli
+    except ModuleNotFoundError as error:
+        message = (f"the trainer is not installed ({error}); reinstall mjquad from a checkout "
+                   "(`pip install -e .`) to get mjquad_train")
+        parser.set_defaults(func=lambda args: _fail(message))
+        return
+    trainer_cli.add_arguments(parser)
+    parser.set_defaults(func=trainer_cli.run)
+
+
+def _fail(message: str) -> int:
+    print(f"mjquad: {message}", file=sys.stderr)
+    return 2
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add eval, compare, render, demo and train to the `mjquad` command."""
+    _add_eval(subparsers)
+    _add_compare(subparsers)
+    _add_render(subparsers)
+    _add_demo(subparsers)
+    _add_train(subparsers)

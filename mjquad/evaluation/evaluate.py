@@ -1,0 +1,44 @@
+"""`evaluate`: fly a pilot (policy file or baseline) on a track N times and summarize the runs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from mjquad.evaluation.metrics import EvaluationSummary, RunResult, run_results, summarize
+from mjquad.evaluation.pilots import Pilot, evaluation_config, load_pilot
+from mjquad.evaluation.rollout import FlightLog, fly
+from mjquad.task.config import TaskConfig
+from mjquad.track import load_track
+
+
+@dataclass
+class Evaluation:
+    summary: EvaluationSummary
+    runs: list[RunResult]
+    log: FlightLog
+
+
+def evaluate(pilot: Pilot | str, track: str, runs: int = 30, seed: int = 0,
+             config: TaskConfig | None = None, nthread: int = 0,
+             method: str | None = None) -> Evaluation:
+    """Fly `runs` episodes of `pilot` from the start of `track` (a shipped name or a .yaml path).
+
+    pilot: a Pilot or a spec for load_pilot (baseline name or policy file); config: base task
+    config (eval mode, drag randomization and the pilot's observation are set on top, see
+    mjquad.evaluation.pilots.evaluation_config); nthread: mujoco.batch threads (0: all CPUs).
+    Deterministic for a seed: run i uses seed + i.
+    """
+    from mjquad.backends.mujoco_cpu import MjQuadVectorEnv
+
+    if runs < 1:
+        raise ValueError(f"runs must be >= 1, got {runs}")
+    pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
+    task_config = evaluation_config(pilot, config)
+    parsed = load_track(track)
+    env = MjQuadVectorEnv([str(track)], runs, task_config, nthread=nthread)
+    try:
+        log = fly(env, pilot, parsed, seed=seed)
+    finally:
+        env.close()
+    results = run_results(log)
+    return Evaluation(summarize(results, parsed.name, method or pilot.name, seed), results, log)
