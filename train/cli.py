@@ -2,8 +2,10 @@
 
 Configuration: the trainer's dataclass defaults, then a YAML file (--config), then --set key=value
 overrides, then --seed/--total-steps. Each run gets runs/<env>-<trainer>-s<seed>-<time>/ holding
-config.yaml (the resolved config), progress.csv and tb/ (logs), checkpoints/ and policy.npz.
-`--resume RUN_DIR` continues a run from its newest checkpoint.
+config.yaml (the resolved config), progress.csv and tb/ (logs), checkpoints/, policy.npz and
+eval/step_<N>/ (an evaluation flight every --eval-every steps and one at the end: telemetry.csv,
+trajectory.png; see mjquad_train.periodic_eval). `--resume RUN_DIR` continues a run from its
+newest checkpoint.
 
 Multi-GPU / multi-host (JAX): `--data-parallel` puts one shard on each device. Across hosts, start
 the same command on every host with --distributed and the coordinator's address in the standard
@@ -25,6 +27,8 @@ import yaml
 from mjquad_train.envs import TOY_ENV_ID
 
 TRAINERS = ("jax", "sb3")
+# Env steps between evaluation flights: about a dozen per run of each trainer's usual budget.
+EVAL_EVERY_DEFAULT = {"jax": 50_000_000, "sb3": 5_000_000}
 
 
 class ConfigError(ValueError):
@@ -46,6 +50,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue the run in RUN_DIR from its newest checkpoint")
     parser.add_argument("--checkpoint-every", type=int, default=10_000_000, metavar="STEPS",
                         help="environment steps between checkpoints (default: 10,000,000)")
+    parser.add_argument("--eval-every", type=int, metavar="STEPS",
+                        help="environment steps between evaluation flights (one episode on the CPU env from the "
+                             "track start, written to RUN_DIR/eval/step_<N>/ and logged as eval/*), plus one at "
+                             f"the end; 0: none (default: {EVAL_EVERY_DEFAULT['jax']:,} for jax, "
+                             f"{EVAL_EVERY_DEFAULT['sb3']:,} for sb3)")
     parser.add_argument("--data-parallel", action="store_true",
                         help="JAX: one data-parallel shard per device of all hosts (num_shards = device count)")
     parser.add_argument("--distributed", action="store_true",
@@ -141,6 +150,13 @@ def _write_resolved(run_dir: Path, args, config) -> None:
     (run_dir / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
 
 
+def _evaluator(args, run_dir: Path, logger, final_steps: int, start_steps: int, enabled: bool = True):
+    from mjquad_train.periodic_eval import PeriodicEvaluator
+
+    every = EVAL_EVERY_DEFAULT[args.trainer] if args.eval_every is None else args.eval_every
+    return PeriodicEvaluator(run_dir, args.env, every if enabled else 0, final_steps, logger, start_steps)
+
+
 def run(args) -> int:
     """Carry out `mjquad train` with parsed args. Returns the exit status."""
     try:
@@ -198,7 +214,10 @@ def _run_jax(args, config, run_dir: Path) -> int:
         _write_resolved(run_dir, args, config)
 
     logger = RunLogger(run_dir, tensorboard=not args.no_tensorboard) if is_writer else None
-    bar = _progress_bar(args, config.num_updates * config.steps_per_update, trainer.env_steps(state)) if is_writer else None
+    final_steps = config.num_updates * config.steps_per_update
+    bar = _progress_bar(args, final_steps, trainer.env_steps(state)) if is_writer else None
+    evaluator = _evaluator(args, run_dir, logger, final_steps, trainer.env_steps(state), enabled=is_writer)
+    env_config, platform_params = env_descriptions(env)
     clock = {"time": time.perf_counter(), "steps": trainer.env_steps(state), "checkpoint_steps": trainer.env_steps(state)}
 
     def save_checkpoint(state):
@@ -218,16 +237,18 @@ def _run_jax(args, config, run_dir: Path) -> int:
         if env_steps - clock["checkpoint_steps"] >= args.checkpoint_every:
             save_checkpoint(state)
             clock["checkpoint_steps"] = env_steps
+        evaluator.maybe_evaluate(env_steps, lambda: trainer.export_policy(state, env_config, platform_params))
 
     started = time.perf_counter()
     state = trainer(None, on_chunk, state)
     wall_s = time.perf_counter() - started
     save_checkpoint(state)
     if is_writer:
-        env_config, platform_params = env_descriptions(env)
         metadata = {"env_id": args.env, "env_steps": trainer.env_steps(state), "wall_s": wall_s,
                     "device": str(jax.devices()[0].device_kind), "command": " ".join(sys.argv)}
-        trainer.export_policy(state, env_config, platform_params, metadata).save(run_dir / "policy.npz")
+        policy = trainer.export_policy(state, env_config, platform_params, metadata)
+        policy.save(run_dir / "policy.npz")
+        evaluator.finish(trainer.env_steps(state), policy)
         logger.close()
         if bar is not None:
             bar.close()
@@ -251,17 +272,21 @@ def _run_sb3(args, config, run_dir: Path) -> int:
     _write_resolved(run_dir, args, config)
     logger = RunLogger(run_dir, tensorboard=not args.no_tensorboard)
     bar = _progress_bar(args, config.total_timesteps, model.num_timesteps)
+    evaluator = _evaluator(args, run_dir, logger, config.total_timesteps, model.num_timesteps)
 
     def on_update(env_steps, scalars):
         logger.write(env_steps, scalars)
         _show_progress(bar, env_steps, scalars)
+        evaluator.maybe_evaluate(env_steps, lambda: export_sb3_policy(model))
 
     started = time.perf_counter()
     train_sb3(model, config, on_update, lambda m: save_sb3_checkpoint(checkpoint_dir, m, config), args.checkpoint_every)
     wall_s = time.perf_counter() - started
     save_sb3_checkpoint(checkpoint_dir, model, config)
     metadata = {"env_id": args.env, "wall_s": wall_s, "device": config.device, "command": " ".join(sys.argv)}
-    export_sb3_policy(model, metadata=metadata).save(run_dir / "policy.npz")
+    policy = export_sb3_policy(model, metadata=metadata)
+    policy.save(run_dir / "policy.npz")
+    evaluator.finish(model.num_timesteps, policy)
     logger.close()
     if bar is not None:
         bar.close()

@@ -1,0 +1,491 @@
+"""The task on MJX: a functional environment, `reset(rng) -> MjxState`, `step(state, action) ->
+MjxState`, for ONE environment; callers jit and vmap it (train/jax_ppo.py does).
+
+The backend owns only physics stepping and ray casting; observation, reward, termination and
+checkpoints are mjquad.task.step run with xp=jax.numpy on a batch of one environment, in the same
+order of operations as the CPU backend (mjquad.backends.mujoco_cpu):
+
+  action a (4,) --clip--> CTBR command [f_T N, omega rad/s] (controller.normalized_to_ctbr)
+  -> `physics_substeps` substeps of the JAX twin of the CTBR plugin (quad.twin.make_mjx_substep:
+     controller output as motor ctrl, drag as xfrc_applied, one RK4 mjx.step each)
+  -> the 144 depth rays cast once with mjx.ray from the body origin (the drone body excluded)
+  -> task_step -> auto-reset of a finished episode in the same step.
+
+The auto-reset casts no rays: under vmap every environment would pay for them at every step.
+The first observation's depth is looked up instead, from the track start (cast once) or from the
+pooled depth stored beside each checkpoint state (mjquad.backends.mjx_start_depths).
+
+The model is built with backend="mjx" (plain motors, no plugin) and sensors and contacts
+disabled: the camera rangefinder would otherwise run at every substep, and collisions come from
+the SDF. Obstacles are static world geoms, so the rays read their poses from one forward pass at
+construction (`_scene_data`) instead of from the stepped data.
+
+Bad actions: an action holding NaN or inf does not raise (a jitted step cannot). The step runs
+with a zero action instead and the episode terminates as a non-finite state (collision reward,
+every other term zero, termination flag `non_finite`); `metrics["nonfinite_action"]` and
+`info["nonfinite_action"]` are 1.0 on that step. Out-of-range actions are clipped to [-1, 1].
+
+Randomness: `state.rng` is split once per step into the checkpoint-store draw and the draw of a
+possible reset (track, checkpoint start, drag), so a trajectory is a function of the reset key
+and the actions only.
+
+`MjxVectorEnv` batches the functional env (jit(vmap(step))) behind NumPy in/out with the
+Gymnasium SAME_STEP autoreset convention; `make_sb3_vec_env` puts it behind Stable-Baselines3's
+VecEnv (mjquad.backends.sb3_vec.SB3VecEnvAdapter).
+
+IDs (`make_env(env_id, track=..., tracks=..., config=..., **task_overrides)`): the same as the
+Gymnasium IDs of mjquad.envs, whose docstring holds their version history.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from mujoco import mjx
+
+from mjquad.envs import MULTI_TRACK_PREFIX, SCENES, VERSION, resolve_tracks
+from mjquad.quad.controller import normalized_to_ctbr
+from mjquad.quad.model import build_model, quad_index
+from mjquad.backends.mjx_start_depths import (
+    expand_pooled,
+    record_checkpoint_depths,
+    start_checkpoint_index,
+    start_depths,
+)
+from mjquad.quad.twin import make_mjx_substep
+from mjquad.task.checkpoints import (
+    CheckpointStore,
+    ResetUniforms,
+    initial_checkpoint_store,
+    sample_episode_starts,
+)
+from mjquad.task.config import TaskConfig, default_task_config
+from mjquad.task.observation import (
+    NUM_RAYS,
+    observation_size,
+    pool_depths,
+    rotation_matrix_from_quaternion,
+    yaw_quaternion,
+)
+from mjquad.task.reward import REWARD_TERMS
+from mjquad.task.step import PhysicsState, TaskContext, TaskState, begin_episodes, task_step
+from mjquad.task.tracks import bank_as
+from mjquad.task.world import TaskWorld, load_task_world
+from mjquad.track import list_tracks
+
+ACTION_SIZE = 4
+# Per-step values reported in MjxState.metrics besides the scaled reward terms "reward/<term>".
+TERMINATION_METRICS = ("success", "collision", "too_far", "out_of_bounds", "non_finite")
+STEP_METRICS = ("speed_mps", "waypoints_passed", "waypoint_passed", "arclength_m",
+                "distance_to_path_m")
+
+
+class UnknownEnvIdError(ValueError):
+    """An environment ID that mjquad does not provide."""
+
+
+class MjxState(NamedTuple):
+    """One environment's state. Public fields first; the task's own fields keep a leading batch
+    axis of 1 because the task functions are batch-first."""
+
+    obs: jax.Array  # (obs_size,) observation (of the new episode after an auto-reset)
+    reward: jax.Array  # () float32
+    terminated: jax.Array  # () float32, 1.0 on crash or success
+    truncated: jax.Array  # () float32, 1.0 at the time limit without termination
+    metrics: dict  # name -> () float32: "reward/<term>" (scaled, sum = reward), flags, speed, ...
+    info: dict  # "terminal_obs" (obs_size,), "train_progress" (), "nonfinite_action" (), ...
+    physics: mjx.Data  # the MJX simulation (drone state in qpos/qvel)
+    rotor_speeds_radps: jax.Array  # (4,) motor state of the CTBR twin
+    drag_coefficients: jax.Array  # (3,) N s/m of this episode
+    task: TaskState  # fields (1, ...)
+    checkpoints: CheckpointStore  # fields (1, T, C, ...) on the device
+    checkpoint_depths_m: jax.Array  # (1, T, C, 16) pooled depth of each stored checkpoint
+    rng: jax.Array  # PRNG key
+
+
+def _context_as_jax(context: TaskContext) -> TaskContext:
+    """The task context with every array on the JAX device (float32 / int32)."""
+    fields = {name: jnp.asarray(value) for name, value in context._asdict().items()
+              if name != "bank"}
+    return TaskContext(bank=bank_as(context.bank, jnp), **fields)
+
+
+def build_mjx_model(world: TaskWorld) -> mujoco.MjModel:
+    """The scene with the quadrotor for MJX (plain motors), sensors and contacts off."""
+    model = build_model(world.scene.xml_path, world.platform, backend="mjx", camera=world.camera,
+                        timestep_s=world.config.physics_dt_s)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    return model
+
+
+def speed_limit_mps(config: TaskConfig, training_progress):
+    """v_max (m/s) of config.speed_limit_schedule at a traced training progress (); the JAX twin
+    of TaskConfig.speed_limit_mps (last entry whose start <= progress)."""
+    starts = jnp.asarray([start for start, _ in config.speed_limit_schedule])
+    values = jnp.asarray([value for _, value in config.speed_limit_schedule])
+    index = jnp.clip(jnp.sum(training_progress >= starts) - 1, 0, len(starts) - 1)
+    return values[index]
+
+
+class MjxQuadEnv:
+    """Perception-aware quadrotor flight on one track set, one environment on MJX (functional).
+
+    tracks: track names or .yaml paths of one scene; config: TaskConfig (default: the thesis's);
+    platform: mjquad.quad.params.Platform (default models/platform.yaml).
+    """
+
+    action_size = ACTION_SIZE
+
+    def __init__(self, tracks: Sequence[str], config: TaskConfig | None = None, platform=None):
+        self.world = load_task_world(tracks, config, platform)
+        self.config: TaskConfig = self.world.config
+        self.platform = self.world.platform
+        self.observation_size = observation_size(self.config.observation)
+        self.model = build_mjx_model(self.world)
+        self.index = quad_index(self.model)
+        self.mjx_model = mjx.put_model(self.model)
+        self._scene_data = self._forward_data()
+        self._substep = make_mjx_substep(self.model, self.platform)
+        self._context = _context_as_jax(self.world.context)
+        self._enabled_tracks = jnp.asarray(self.world.enabled_tracks)
+        self._drag_low = jnp.asarray(self.world.drag_low)
+        self._drag_high = jnp.asarray(self.world.drag_high)
+        self._initial_store = initial_checkpoint_store(
+            self.world.bank, 1, self.world.hover_rotor_speed_radps, xp=jnp)
+        self._track_start_depths, self._initial_checkpoint_depths = self._known_start_depths()
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.observation_size,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (ACTION_SIZE,), np.float32)
+
+    @property
+    def track_names(self) -> tuple:
+        return self.world.track_names
+
+    @property
+    def platform_params(self) -> dict:
+        """The platform parameters as a plain dict (stored with trained policies)."""
+        return dataclasses.asdict(self.platform)
+
+    def _forward_data(self) -> mjx.Data:
+        """MJX data after one CPU forward pass: the static geom poses the rays read."""
+        data = mujoco.MjData(self.model)
+        mujoco.mj_forward(self.model, data)
+        return mjx.put_data(self.model, data)
+
+    # ----- physics: the backend's own part -----
+    def _write_start(self, position_m, quaternion, velocity_mps, body_rates_radps) -> mjx.Data:
+        """Fresh simulation data holding the start state (each argument without batch axis)."""
+        data = self._scene_data
+        qpos = data.qpos.at[self.index.qpos_slice].set(jnp.concatenate([position_m, quaternion]))
+        qvel = data.qvel.at[self.index.qvel_slice].set(
+            jnp.concatenate([velocity_mps, body_rates_radps]))
+        return data.replace(qpos=qpos, qvel=qvel)
+
+    def _run_substeps(self, data: mjx.Data, command, rotor_speeds, drag):
+        """`physics_substeps` twin substeps with the CTBR command (4,) held."""
+        def substep(_, carry):
+            data, rotor_speeds = carry
+            return self._substep(self.mjx_model, data, command, rotor_speeds, drag)
+
+        return jax.lax.fori_loop(0, self.config.physics_substeps, substep, (data, rotor_speeds))
+
+    def _read(self, data: mjx.Data, rotor_speeds) -> PhysicsState:
+        """The drone's state with a batch axis of 1."""
+        qpos = data.qpos[self.index.qpos_slice]
+        qvel = data.qvel[self.index.qvel_slice]
+        return PhysicsState(qpos[None, 0:3], qpos[None, 3:7], qvel[None, 0:3], qvel[None, 3:6],
+                            rotor_speeds[None, :])
+
+    def cast_depths(self, position_m, quaternion):
+        """(144,) ray distances (m, -1 for no hit) from the body origin at position_m (3,) with
+        attitude quaternion (4,); all misses (no ray cast) when the observation has no depth."""
+        if not self.config.uses_depth:
+            return jnp.full((NUM_RAYS,), -1.0)
+        rotation = rotation_matrix_from_quaternion(quaternion, jnp)  # (3, 3)
+        directions = self._context.ray_directions_body @ rotation.T  # (144, 3) world
+
+        def cast(direction):
+            distance, _ = mjx.ray(self.mjx_model, self._scene_data, position_m, direction,
+                                  bodyexclude=self.index.body_id)
+            return distance
+
+        return jax.vmap(cast)(directions)
+
+    def _depths(self, physics: PhysicsState):
+        """(1, 144) ray distances at the drone's state (batch of one)."""
+        return self.cast_depths(physics.position_m[0], physics.quaternion[0])[None, :]
+
+    def pooled_depths(self, depths_m):
+        """(..., 16) min-pooled depths of (..., 144) ray distances, as the observation has them."""
+        pooled, _ = pool_depths(depths_m, self._context.ray_directions_body,
+                                self.config.depth_max_range_m, jnp)
+        return pooled
+
+    def _known_start_depths(self):
+        """Pooled depths (T, 16) at the track starts and (1, T, C, 16) at the initial checkpoint
+        hover states, cast once (see mjx_start_depths)."""
+        bank = self._context.bank
+        cast = jax.jit(jax.vmap(self.cast_depths))
+        track_starts = self.pooled_depths(cast(bank.start_position_m,
+                                         yaw_quaternion(bank.start_yaw_rad, jnp)))
+        store = self._initial_store
+        lead = store.position_m.shape[:-1]  # (1, T, C)
+        hover = cast(store.position_m.reshape(-1, 3), store.quaternion.reshape(-1, 4))
+        return track_starts, self.pooled_depths(hover).reshape(lead + (-1,))
+
+    # ----- episodes -----
+    def _start_episode(self, rng, checkpoints: CheckpointStore, checkpoint_depths_m,
+                       train_progress):
+        """Draw an episode start; returns (physics data, rotor speeds (4,), drag (3,), TaskState,
+        observation (obs_size,), from_checkpoint ()). Casts no ray: the start's depth is looked
+        up (mjx_start_depths)."""
+        track_key, flag_key, checkpoint_key, drag_key = jax.random.split(rng, 4)
+        uniforms = ResetUniforms(
+            track=jax.random.uniform(track_key, (1,)),
+            from_checkpoint=jax.random.uniform(flag_key, (1,)),
+            checkpoint=jax.random.uniform(checkpoint_key, (1,)),
+            drag=jax.random.uniform(drag_key, (1, 3)),
+        )
+        world = self.world
+        start = sample_episode_starts(self._context.bank, checkpoints, uniforms,
+                                      self._enabled_tracks, self.config.reset_probability,
+                                      world.hover_rotor_speed_radps, self._drag_low,
+                                      self._drag_high, xp=jnp)
+        checkpoint = start_checkpoint_index(self._context.bank, start.track_id,
+                                            uniforms.checkpoint)
+        pooled = start_depths(self._track_start_depths, checkpoint_depths_m, start.track_id,
+                              checkpoint, start.from_checkpoint)  # (1, 16)
+        task, observation = begin_episodes(self.config, self._context, start,
+                                           expand_pooled(pooled),
+                                           speed_limit_mps(self.config, train_progress), xp=jnp)
+        data = self._write_start(start.position_m[0], start.quaternion[0], start.velocity_mps[0],
+                                 start.body_rates_radps[0])
+        return (data, start.rotor_speeds_radps[0], start.drag_coefficients[0], task,
+                observation[0], start.from_checkpoint[0])
+
+    def initial_training_progress(self) -> float:
+        """Training progress the speed limit starts from (1 in evaluation: the final v_max)."""
+        return 1.0 if self.config.eval_mode else float(self.config.training_progress)
+
+    def reset(self, rng, train_progress=None) -> MjxState:
+        """A new environment with its checkpoint store in the initial hover states.
+
+        train_progress: () fraction of training done, which sets v_max of the first episode
+        (default: the config's training_progress, 1 in evaluation); it stays in
+        info["train_progress"] for the episodes that auto-reset later, and trainers overwrite it.
+        """
+        rng, start_key = jax.random.split(rng)
+        if train_progress is None:
+            train_progress = self.initial_training_progress()
+        progress = jnp.asarray(train_progress, dtype=jnp.float32)
+        data, rotor_speeds, drag, task, obs, from_checkpoint = self._start_episode(
+            start_key, self._initial_store, self._initial_checkpoint_depths, progress)
+        zero = jnp.zeros((), jnp.float32)
+        metrics = {f"reward/{name}": zero for name in REWARD_TERMS}
+        metrics.update({name: zero for name in TERMINATION_METRICS + STEP_METRICS})
+        metrics["nonfinite_action"] = zero
+        info = {
+            "terminal_obs": obs,
+            "train_progress": progress,
+            "nonfinite_action": zero,
+            "from_checkpoint": from_checkpoint.astype(jnp.float32),
+            "track_id": task.track_id[0],
+            "speed_limit_mps": task.speed_limit_mps[0].astype(jnp.float32),
+        }
+        state = MjxState(obs=obs, reward=zero, terminated=zero, truncated=zero, metrics=metrics,
+                         info=info, physics=data, rotor_speeds_radps=rotor_speeds,
+                         drag_coefficients=drag, task=task, checkpoints=self._initial_store,
+                         checkpoint_depths_m=self._initial_checkpoint_depths, rng=rng)
+        # Python floats in the task functions give weakly typed arrays; step returns strong
+        # ones, and a mismatch would make jit compile step twice.
+        return jax.tree.map(lambda leaf: jnp.asarray(leaf, dtype=leaf.dtype), state)
+
+    def step(self, state: MjxState, action) -> MjxState:
+        """One control step; a finished episode is replaced by a new one in the same step
+        (`obs` is then the new episode's first observation, `info["terminal_obs"]` the last)."""
+        action = jnp.asarray(action, dtype=jnp.float32)
+        finite_action = jnp.all(jnp.isfinite(action))
+        action = jnp.where(finite_action, action, 0.0)
+        command = normalized_to_ctbr(action, self.platform, jnp)  # clips to [-1, 1] first
+        data, rotor_speeds = self._run_substeps(state.physics, command, state.rotor_speeds_radps,
+                                                state.drag_coefficients)
+        physics = self._read(data, rotor_speeds)
+        depths = self._depths(physics)
+        rng, store_key, reset_key = jax.random.split(state.rng, 3)
+        store_uniform = jax.random.uniform(store_key, (1,))
+        result = task_step(self.config, self._context, state.task, physics, depths,
+                           state.checkpoints, store_uniform, xp=jnp,
+                           physics_ok=finite_action[None])
+        termination = result.termination
+        terminated = termination.terminated[0]
+        truncated = termination.truncated[0]
+        done = terminated | truncated
+        checkpoint_depths = record_checkpoint_depths(
+            state.checkpoint_depths_m, state.task.track_id, result.info["checkpoint_passed"],
+            store_uniform, self.config.checkpoint_store_probability,
+            jnp.logical_not(termination.terminated), self.pooled_depths(depths))
+
+        progress = state.info["train_progress"]
+        new_data, new_rotor, new_drag, new_task, new_obs, new_from_checkpoint = (
+            self._start_episode(reset_key, result.checkpoints, checkpoint_depths, progress))
+
+        def pick(new, old):
+            return jax.tree.map(lambda a, b: jnp.where(done, a, b), new, old)
+
+        obs = pick(new_obs, result.observation[0])
+        task = pick(new_task, result.state)
+        nonfinite = jnp.logical_not(finite_action).astype(jnp.float32)
+        metrics = {f"reward/{name}": result.scaled_terms[name][0].astype(jnp.float32)
+                   for name in REWARD_TERMS}
+        metrics.update({name: getattr(termination, name)[0].astype(jnp.float32)
+                        for name in TERMINATION_METRICS})
+        metrics.update({name: result.info[name][0].astype(jnp.float32) for name in STEP_METRICS})
+        metrics["nonfinite_action"] = nonfinite
+        info = dict(state.info)
+        info.update(
+            terminal_obs=result.observation[0],
+            nonfinite_action=nonfinite,
+            from_checkpoint=jnp.where(done, new_from_checkpoint.astype(jnp.float32),
+                                      state.info["from_checkpoint"]),
+            track_id=task.track_id[0],
+            speed_limit_mps=task.speed_limit_mps[0].astype(jnp.float32),
+        )
+        return MjxState(
+            obs=obs,
+            reward=result.reward[0].astype(jnp.float32),
+            terminated=terminated.astype(jnp.float32),
+            truncated=truncated.astype(jnp.float32),
+            metrics=metrics,
+            info=info,
+            physics=pick(new_data, data),
+            rotor_speeds_radps=pick(new_rotor, rotor_speeds),
+            drag_coefficients=pick(new_drag, state.drag_coefficients),
+            task=task,
+            checkpoints=result.checkpoints,
+            checkpoint_depths_m=checkpoint_depths,
+            rng=rng,
+        )
+
+
+def env_ids() -> list[str]:
+    """The IDs `make_env` knows (the same as mjquad.envs.env_ids())."""
+    return [f"MjQuad-{family}-{VERSION}" for family in list(SCENES) + list(MULTI_TRACK_PREFIX)]
+
+
+def _config(config: TaskConfig | None, overrides: dict) -> TaskConfig:
+    if config is None:
+        return default_task_config(**overrides)
+    return dataclasses.replace(config, **overrides) if overrides else config
+
+
+def make_env(env_id: str, track=None, tracks=None, config: TaskConfig | None = None,
+             platform=None, **task_overrides) -> MjxQuadEnv:
+    """The functional MJX env of a Gymnasium ID (see mjquad.envs): `track` picks a track of the
+    ID's scene (a name or a .yaml path), `tracks` several; other keywords override TaskConfig
+    fields (e.g. eval_mode=True). MjQuad-ForestMulti-v0 samples the 5 train-enabled
+    forest_gen tracks per reset, or the 2 eval-enabled ones with eval_mode=True."""
+    family = env_id.removeprefix("MjQuad-").removesuffix(f"-{VERSION}")
+    if env_id not in env_ids():
+        raise UnknownEnvIdError(f"unknown env id '{env_id}'; available: {', '.join(env_ids())}")
+    if family in MULTI_TRACK_PREFIX:
+        scene, prefix = MULTI_TRACK_PREFIX[family]
+        names = [name for name in list_tracks(scene) if name.startswith(prefix)]
+    else:
+        names = resolve_tracks(SCENES[family], track, tracks)
+    return MjxQuadEnv(names, _config(config, task_overrides), platform)
+
+
+class MjxVectorEnv:
+    """N functional envs under jit(vmap(...)) with NumPy in and out, in the Gymnasium vector-env
+    convention of MjQuadVectorEnv (SAME_STEP autoreset: `infos["final_obs"]` holds the last
+    observation of each finished episode, `infos["_final_obs"]` the mask).
+
+    infos (each (N,) NumPy): every metric of MjxState.metrics, "is_success", "track_id",
+    "from_checkpoint", "speed_limit_mps".
+    """
+
+    def __init__(self, env: MjxQuadEnv, num_envs: int):
+        self.env = env
+        self.num_envs = int(num_envs)
+        self.single_observation_space = env.observation_space
+        self.single_action_space = env.action_space
+        self.config = env.config
+        self.platform_params = env.platform_params
+        self.render_mode = None
+        self._reset = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))
+        self._step = jax.jit(jax.vmap(env.step))
+        self.state: MjxState | None = None
+        self._training_progress = env.initial_training_progress()
+
+    def set_training_progress(self, progress: float) -> None:
+        """Fraction of training done, in [0, 1]: sets v_max of the episodes that start next."""
+        self._training_progress = float(progress)
+        if self.state is not None:
+            info = dict(self.state.info)
+            info["train_progress"] = jnp.full((self.num_envs,), self._training_progress,
+                                              jnp.float32)
+            self.state = self.state._replace(info=info)
+
+    def reset(self, *, seed=None, options=None):
+        """seed: an int (env i gets the key fold_in(PRNGKey(seed), i)), a list of N ints, or
+        None (seed 0)."""
+        if seed is None or isinstance(seed, (int, np.integer)):
+            base = jax.random.PRNGKey(0 if seed is None else int(seed))
+            keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(self.num_envs))
+        else:
+            seeds = [0 if s is None else int(s) for s in seed]
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"reset got {len(seeds)} seeds for {self.num_envs} envs")
+            keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
+        self.state = self._reset(keys, jnp.float32(self._training_progress))
+        info = {"track_id": np.asarray(self.state.info["track_id"]),
+                "from_checkpoint": np.asarray(self.state.info["from_checkpoint"]) > 0}
+        return np.asarray(self.state.obs), info
+
+    def step(self, actions):
+        if self.state is None:
+            raise RuntimeError("call reset() before step()")
+        actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, ACTION_SIZE)
+        self.state = self._step(self.state, jnp.asarray(actions))
+        state = jax.device_get(self.state._replace(physics=None, checkpoints=None,
+                                                   checkpoint_depths_m=None))
+        terminated = state.terminated > 0
+        truncated = state.truncated > 0
+        infos = {name: np.asarray(value) for name, value in state.metrics.items()}
+        infos["is_success"] = infos["success"] > 0
+        for name in ("track_id", "speed_limit_mps"):
+            infos[name] = np.asarray(state.info[name])
+        infos["from_checkpoint"] = np.asarray(state.info["from_checkpoint"]) > 0
+        done = terminated | truncated
+        if done.any():
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(done):
+                final_obs[i] = np.asarray(state.info["terminal_obs"][i])
+            infos["final_obs"] = final_obs
+            infos["_final_obs"] = done.copy()
+        return (np.asarray(state.obs), np.asarray(state.reward, dtype=np.float64), terminated,
+                truncated, infos)
+
+    def close(self) -> None:
+        self.state = None
+
+
+def make_vector_env(env_id: str, num_envs: int, **kwargs) -> MjxVectorEnv:
+    """`num_envs` MJX envs of a Gymnasium ID behind NumPy (keywords as make_env)."""
+    return MjxVectorEnv(make_env(env_id, **kwargs), num_envs)
+
+
+def make_sb3_vec_env(env_id: str, n_envs: int, seed: int | None = None, **kwargs):
+    """An SB3 VecEnv of `n_envs` MJX envs (terminal_observation, TimeLimit.truncated)."""
+    from mjquad.backends.sb3_vec import SB3VecEnvAdapter
+
+    venv = SB3VecEnvAdapter(make_vector_env(env_id, n_envs, **kwargs))
+    if seed is not None:
+        venv.seed(seed)
+    return venv

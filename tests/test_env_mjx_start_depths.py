@@ -1,0 +1,103 @@
+"""Depth at episode starts is looked up, not cast (mjquad.backends.mjx_start_depths): the lookup
+equals a cast at the start state, and the depth store is written exactly where the checkpoint
+store is."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import mjquad  # noqa: F401
+from mjquad.backends.mjx import make_env
+from mjquad.backends.mjx_start_depths import (
+    RAY_BLOCK,
+    expand_pooled,
+    record_checkpoint_depths,
+    start_checkpoint_index,
+)
+from mjquad.task.checkpoints import (
+    CheckpointStore,
+    ResetUniforms,
+    record_checkpoints,
+    sample_episode_starts,
+)
+from mjquad.task.observation import pool_depths
+from mjquad.task.tracks import bank_as, build_track_bank
+from mjquad.track import load_track
+
+TRACK = "obstacle_course_2"
+ENV_ID = "MjQuad-ObstacleCourse-v0"
+
+
+def test_ray_blocks_follow_the_row_major_3x3_pooling():
+    assert RAY_BLOCK[:12].tolist() == [0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3]
+    assert RAY_BLOCK[36] == 4 and RAY_BLOCK[143] == 15
+    assert np.bincount(RAY_BLOCK).tolist() == [9] * 16
+    pooled = jnp.arange(16, dtype=jnp.float32) * 0.5 + 0.25
+    directions = np.tile([1.0, 0.0, 0.0], (144, 1))
+    again, _ = pool_depths(expand_pooled(pooled), directions, 10.0, jnp)
+    np.testing.assert_array_equal(again, pooled)
+
+
+def test_checkpoint_starts_read_the_depth_a_cast_gives():
+    env = make_env(ENV_ID, track=TRACK, checkpoint_reset_probability=1.0)
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 6))
+    assert np.asarray(states.info["from_checkpoint"]).all()
+    qpos = np.asarray(states.physics.qpos)[:, env.index.qpos_slice]
+    cast = jax.jit(jax.vmap(env.cast_depths))(jnp.asarray(qpos[:, 0:3]),
+                                              jnp.asarray(qpos[:, 3:7]))
+    expected = np.asarray(env.pooled_depths(cast))  # (6, 16)
+    np.testing.assert_allclose(np.asarray(states.obs)[:, 18:34], expected, atol=1e-5)
+    assert len({tuple(np.round(q, 3)) for q in qpos[:, 0:3]}) > 1  # several checkpoints drawn
+
+
+def test_track_start_depth_equals_a_cast():
+    env = make_env(ENV_ID, track=TRACK, checkpoint_reset_probability=0.0)
+    state = jax.jit(env.reset)(jax.random.PRNGKey(1))
+    bank = env.world.bank
+    yaw = float(bank.start_yaw_rad[0])
+    quaternion = jnp.asarray([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+    cast = jax.jit(env.cast_depths)(jnp.asarray(bank.start_position_m[0]), quaternion)
+    np.testing.assert_allclose(np.asarray(state.obs)[18:34],
+                               np.asarray(env.pooled_depths(cast)), atol=1e-5)
+    assert float(np.min(state.obs[18:34])) < env.config.depth_max_range_m  # something in view
+
+
+def test_depth_store_is_written_where_the_state_store_is():
+    rng = np.random.default_rng(0)
+    n, tracks, checkpoints = 5, 2, 4
+    track_id = jnp.asarray([0, 1, 1, 0, 1], jnp.int32)
+    passed = jnp.asarray([2, -1, 3, 0, 1], jnp.int32)
+    store_uniform = jnp.asarray([0.05, 0.01, 0.5, 0.02, 0.09])
+    allowed = jnp.asarray([True, True, True, False, True])
+    lead = (n, tracks, checkpoints)
+    store = CheckpointStore(*(jnp.zeros(lead + (k,)) for k in (3, 4, 3, 3, 4)),
+                            next_waypoint=jnp.zeros(lead, jnp.int32))
+    state = [jnp.asarray(rng.random((n, k)) + 1.0) for k in (3, 4, 3, 3, 4)]
+    written_state = record_checkpoints(store, track_id, passed, store_uniform, 0.1, allowed,
+                                       *state, jnp.ones(n, jnp.int32), jnp)
+    pooled = jnp.asarray(rng.random((n, 16)) + 1.0)
+    depths = record_checkpoint_depths(jnp.zeros(lead + (16,)), track_id, passed, store_uniform,
+                                      0.1, allowed, pooled)
+    np.testing.assert_array_equal(np.asarray(depths[..., 0] > 0),
+                                  np.asarray(written_state.position_m[..., 0] > 0))
+    assert np.asarray(depths[..., 0] > 0).sum() == 2  # envs 0 and 4 (2: p, 3: crashed, 1: none)
+    np.testing.assert_array_equal(depths[4, 1, 1], pooled[4])
+
+
+def test_start_checkpoint_index_matches_the_reset_pick():
+    bank = bank_as(build_track_bank([load_track(TRACK)]), jnp)
+    count = int(bank.checkpoint_count[0])
+    n = 7
+    uniform = jnp.asarray([0.0, 0.1, 0.33, 0.5, 0.77, 0.999, 0.9999999])
+    lead = (n, 1, bank.max_checkpoints)
+    # a store whose stored x position is the checkpoint index: the start tells the pick
+    marked = jnp.zeros(lead + (3,)).at[..., 0].set(jnp.arange(bank.max_checkpoints))
+    store = CheckpointStore(marked, jnp.zeros(lead + (4,)), jnp.zeros(lead + (3,)),
+                            jnp.zeros(lead + (3,)), jnp.zeros(lead + (4,)),
+                            jnp.zeros(lead, jnp.int32))
+    uniforms = ResetUniforms(jnp.zeros(n), jnp.zeros(n), uniform, jnp.zeros((n, 3)))
+    start = sample_episode_starts(bank, store, uniforms, jnp.ones(1, bool), 1.0, 0.0,
+                                  jnp.zeros(3), jnp.zeros(3), jnp)
+    index = start_checkpoint_index(bank, start.track_id, uniform)
+    np.testing.assert_array_equal(index, start.position_m[:, 0].astype(jnp.int32))
+    assert index.tolist()[0] == 0 and index.tolist()[-1] == count - 1
