@@ -3,7 +3,9 @@
 1. The CTBR controller is a MuJoCo plugin written in C (mjquad/quad/ctbr_plugin.c). It is compiled
    as a shared library against the headers and libmujoco that the mujoco-core wheel ships, and is
    loaded at run time with mujoco.mj_loadPluginLibrary (it is not a Python extension module, it
-   only borrows setuptools' compiler driver).
+   only borrows setuptools' compiler driver). The CPU backend's helpers (static ray casting and a
+   zero clock for MuJoCo's timers, mjquad/backends/*.c) and the compiled trilinear SDF lookup
+   (mjquad/sdf/trilinear.c) are built the same way and loaded with ctypes.
 2. models/, tracks/ and policies/ live at the top of the repository (the design fixes that layout);
    a wheel carries copies of them under mjquad/_data/ so an installed package finds them too.
 3. train/ is installed as the leaf package mjquad_train, so `mjquad train` works from a wheel.
@@ -53,9 +55,27 @@ ctbr_plugin = Extension(
     libraries=["m"],
 )
 
+# The ray caster's inner loops are written to be vectorized, which -O3 does.
+cpu_backend = Extension(
+    "mjquad.backends.libmjquad_cpu",
+    sources=["mjquad/backends/static_rays.c", "mjquad/backends/zero_clock.c"],
+    include_dirs=[os.path.join(mujoco_dir, "include")],
+    extra_compile_args=["-O3", "-std=c11", "-Wall", "-Wextra"],
+    extra_objects=[os.path.join(mujoco_dir, "libmujoco.so.4.0.1")],
+    extra_link_args=["-Wl,-rpath,$ORIGIN/../../mujoco", "-pthread"],
+    libraries=["m"],
+)
+# No FMA contraction: the lookup must round exactly as the NumPy expression it replaces.
+sdf_lookup = Extension(
+    "mjquad.sdf.libmjquad_sdf",
+    sources=["mjquad/sdf/trilinear.c"],
+    extra_compile_args=["-O2", "-std=c11", "-Wall", "-Wextra", "-ffp-contract=off"],
+    libraries=["m"],
+)
+
 setup(
     packages=find_packages(include=["mjquad", "mjquad.*"]) + ["mjquad_train"],
     package_dir={"mjquad_train": "train"},
-    ext_modules=[ctbr_plugin],
+    ext_modules=[ctbr_plugin, cpu_backend, sdf_lookup],
     cmdclass={"build_py": BuildPyWithData},
 )

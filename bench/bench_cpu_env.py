@@ -1,23 +1,33 @@
 """Throughput of the MuJoCo CPU environment on the forest scene with depth (env-steps/s).
 
 Measures the single Gymnasium env and the batched env (mujoco.batch) at several batch sizes and
-thread counts, with actions around hover and autoreset, and splits one batched control step into
-physics (5 RK4 substeps with the CTBR plugin), depth rays (144 per env) and task math (NumPy).
+thread counts, with actions around hover and autoreset. Each figure is the median of several
+short windows, so that a burst of load from other processes on a shared machine moves it less;
+the CPU time the process used per env-step is given beside it (core-us: on an idle machine,
+wall time x threads busy), and the load average before and after.
 
-    python bench/bench_cpu_env.py [--seconds 5] [--num-envs 64 256] [--threads 1 2]
+One batched control step is also split into its parts (medians over many steps, us per env):
+physics (the RK4 substeps with the CTBR plugin, on the mujoco.batch threads), rays (144 per env,
+the static ray caster on as many threads), task (the NumPy task math: observation, reward,
+termination, checkpoints; one thread) and env (the rest of VectorEnv.step: action checks, CTBR
+scaling, state reads, infos, and the autoresets, whose first-observation task math runs once per
+step that ends an episode; their rays count as rays).
+
+    python bench/bench_cpu_env.py [--seconds 1] [--repeats 5] [--num-envs 256 1024]
+                                  [--threads 1 2]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
+import types
 
 import numpy as np
 
 from mjquad.backends.mujoco_cpu import MjQuadEnv, MjQuadVectorEnv
-from mjquad.quad.controller import normalized_to_ctbr
-from mjquad.task.step import task_step
 
 
 def hover_actions(rng, platform, shape):
@@ -27,74 +37,118 @@ def hover_actions(rng, platform, shape):
     return np.clip(actions, -1.0, 1.0)
 
 
-def bench_single(seconds: float) -> float:
+def _windows(step, steps_per_call: int, seconds: float, repeats: int):
+    """Median env-steps/s and median CPU core-us per env-step over `repeats` windows."""
+    rates, core_us = [], []
+    for _ in range(repeats):
+        steps, wall0, cpu0 = 0, time.perf_counter(), time.process_time()
+        while time.perf_counter() - wall0 < seconds:
+            step()
+            steps += steps_per_call
+        wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+        rates.append(steps / wall)
+        core_us.append(1e6 * cpu / steps)
+    return float(np.median(rates)), float(np.median(core_us))
+
+
+def bench_single(seconds: float, repeats: int):
     env = MjQuadEnv(["forest_0"])
     rng = np.random.default_rng(0)
     env.reset(seed=0)
-    steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
+
+    def step():
         action = hover_actions(rng, env.world.platform, (1,))[0]
         _, _, terminated, truncated, _ = env.step(action)
-        steps += 1
         if terminated or truncated:
             env.reset()
-    return steps / (time.perf_counter() - start)
+
+    return _windows(step, 1, seconds, repeats)
 
 
-def bench_batched(num_envs: int, nthread: int, seconds: float):
+class _PhaseTimer:
+    """Wraps the vector env's physics and task calls to time them inside real steps."""
+
+    def __init__(self, env: MjQuadVectorEnv):
+        backend = sys.modules[type(env).__module__]  # whose task_step the runner calls
+        self.times = {"physics": 0.0, "rays": 0.0, "task": 0.0}
+        runner, physics = env.runner, env.physics
+        self._restore = [(physics, "step", physics.step), (runner, "_depths", runner._depths),
+                         (backend, "task_step", backend.task_step)]
+        physics.step = self._timed("physics", physics.step)
+        runner._depths = self._timed("rays", runner._depths)
+        backend.task_step = self._timed("task", backend.task_step)
+
+    def _timed(self, name, function):
+        def timed(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                self.times[name] += time.perf_counter() - start
+        return timed
+
+    def close(self):
+        for owner, name, function in self._restore:
+            if isinstance(owner, types.ModuleType):
+                setattr(owner, name, function)
+            else:
+                delattr(owner, name)  # back to the class's method
+
+
+def split_step(env: MjQuadVectorEnv, actions, steps: int = 30) -> dict:
+    """Median us per env of each part of one batched step (see the module docstring)."""
+    timer = _PhaseTimer(env)
+    samples = {name: [] for name in ("physics", "rays", "task", "env", "total")}
+    try:
+        for _ in range(steps):
+            for name in timer.times:
+                timer.times[name] = 0.0
+            start = time.perf_counter()
+            env.step(actions)
+            total = time.perf_counter() - start
+            for name, value in timer.times.items():
+                samples[name].append(value)
+            samples["env"].append(total - sum(timer.times.values()))
+            samples["total"].append(total)
+    finally:
+        timer.close()
+    return {name: 1e6 * float(np.median(values)) / env.num_envs
+            for name, values in samples.items()}
+
+
+def bench_batched(num_envs: int, nthread: int, seconds: float, repeats: int):
     env = MjQuadVectorEnv(["forest_0"], num_envs, nthread=nthread)
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     actions = hover_actions(rng, env.world.platform, (num_envs,))
     for _ in range(3):
         env.step(actions)
-    steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        env.step(actions)
-        steps += num_envs
-    rate = steps / (time.perf_counter() - start)
-    return rate, split_step(env, actions)
-
-
-def split_step(env: MjQuadVectorEnv, actions, repeats: int = 5) -> dict:
-    """Seconds per batched control step spent in physics, rays and task math."""
-    runner = env.runner
-
-    times = {"physics": 0.0, "rays": 0.0, "task": 0.0}
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        ok = runner.physics.step(normalized_to_ctbr(actions, env.world.platform))
-        physics = runner.physics.read()
-        t1 = time.perf_counter()
-        depths = runner._depths(physics)
-        t2 = time.perf_counter()
-        result = task_step(runner.config, env.world.context, runner.state, physics, depths,
-                           runner.checkpoints, np.ones(env.num_envs), xp=np, physics_ok=ok)
-        t3 = time.perf_counter()
-        runner.state = result.state
-        done = np.flatnonzero(result.termination.terminated | result.termination.truncated)
-        if done.size:
-            runner.reset(done)
-        times["physics"] += t1 - t0
-        times["rays"] += t2 - t1
-        times["task"] += t3 - t2
-    return {name: value / repeats for name, value in times.items()}
+    rate, core_us = _windows(lambda: env.step(actions), num_envs, seconds, repeats)
+    split = split_step(env, actions)
+    env.close()
+    return rate, core_us, split
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=5.0)
-    parser.add_argument("--num-envs", type=int, nargs="+", default=[64, 256])
+    parser.add_argument("--seconds", type=float, default=1.0, help="length of one window (s)")
+    parser.add_argument("--repeats", type=int, default=5, help="windows per figure (median)")
+    parser.add_argument("--num-envs", type=int, nargs="+", default=[256, 1024])
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--skip-single", action="store_true")
     args = parser.parse_args()
-    print(f"CPU cores visible: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}")
-    print(f"single env: {bench_single(args.seconds):8.0f} env-steps/s")
+    print(f"CPU cores visible: {os.cpu_count()}, load average (1 min) before: "
+          f"{os.getloadavg()[0]:.2f}")
+    if not args.skip_single:
+        rate, core_us = bench_single(args.seconds, args.repeats)
+        print(f"single env:                 {rate:8.0f} env-steps/s  ({core_us:6.1f} core-us/step)")
     for num_envs in args.num_envs:
         for nthread in args.threads:
-            rate, split = bench_batched(num_envs, nthread, args.seconds)
-            parts = ", ".join(f"{name} {1e3 * value:.1f} ms" for name, value in split.items())
-            print(f"batched N={num_envs:5d} threads={nthread}: {rate:8.0f} env-steps/s "
-                  f"(one step: {parts})")
+            rate, core_us, split = bench_batched(num_envs, nthread, args.seconds, args.repeats)
+            parts = ", ".join(f"{name} {value:.1f}" for name, value in split.items())
+            print(f"batched N={num_envs:5d} threads={nthread}: {rate:8.0f} env-steps/s  "
+                  f"({core_us:6.1f} core-us/step; us per env: {parts})")
+    print(f"load average (1 min) after: {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

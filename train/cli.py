@@ -55,6 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "track start, written to RUN_DIR/eval/step_<N>/ and logged as eval/*), plus one at "
                              f"the end; 0: none (default: {EVAL_EVERY_DEFAULT['jax']:,} for jax, "
                              f"{EVAL_EVERY_DEFAULT['sb3']:,} for sb3)")
+    parser.add_argument("--max-wall-s", type=float, metavar="SECONDS",
+                        help="JAX: stop after the first chunk of updates that ends past this wall time, "
+                             "then checkpoint and export as at the end of a run")
     parser.add_argument("--data-parallel", action="store_true",
                         help="JAX: one data-parallel shard per device of all hosts (num_shards = device count)")
     parser.add_argument("--distributed", action="store_true",
@@ -62,6 +65,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-tensorboard", action="store_true", help="CSV logs only")
     parser.add_argument("--show-config", action="store_true", help="print the resolved config as YAML and exit")
+
+
+class _WallBudgetSpent(Exception):
+    """Raised between chunks of JAX updates once --max-wall-s has passed."""
 
 
 def _config_class(trainer: str):
@@ -226,6 +233,7 @@ def _run_jax(args, config, run_dir: Path) -> int:
             checkpoints.save(int(host["update_step"]), host, config_dict, {**meta, "env_steps": trainer.env_steps(state)})
 
     def on_chunk(state, log):
+        latest_state["state"] = state
         env_steps = trainer.env_steps(state)
         now = time.perf_counter()
         scalars = chunk_scalars(log)
@@ -238,9 +246,17 @@ def _run_jax(args, config, run_dir: Path) -> int:
             save_checkpoint(state)
             clock["checkpoint_steps"] = env_steps
         evaluator.maybe_evaluate(env_steps, lambda: trainer.export_policy(state, env_config, platform_params))
+        if args.max_wall_s is not None and now - started > args.max_wall_s:
+            raise _WallBudgetSpent
 
+    latest_state = {"state": state}
     started = time.perf_counter()
-    state = trainer(None, on_chunk, state)
+    try:
+        state = trainer(None, on_chunk, state)
+    except _WallBudgetSpent:
+        state = latest_state["state"]
+        print(f"stopped after --max-wall-s {args.max_wall_s:g} s at {trainer.env_steps(state):,} env steps",
+              file=sys.stderr)
     wall_s = time.perf_counter() - started
     save_checkpoint(state)
     if is_writer:

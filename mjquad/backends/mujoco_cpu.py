@@ -7,15 +7,18 @@ Per control step: the policy action a in [-1, 1]^4 (clipped) is scaled to the CT
 [f_T N, omega rad/s] (mjquad.quad.controller.normalized_to_ctbr) and written to ctrl; MuJoCo runs
 `physics_substeps` steps, each running the compiled CTBR plugin; then the 144 depth rays are cast
 once from the body origin along the camera directions, excluding the drone's own geoms; then the
-task step. The rays go to mjquad.backends.static_rays (C, the obstacles' bounds computed once,
-MuJoCo's own ray-geom functions): a distance within the depth range equals mj_ray's exactly, and
-a hit beyond the range reads -1 like a miss (the task maps both to the range). Sensors are disabled in the model (the camera rangefinder would otherwise cast its rays
+task step. Sensors are disabled in the model (the camera rangefinder would otherwise cast its rays
 at every substep), and so are contacts (obstacles have none: collisions come from the SDF).
 
-`MjQuadEnv` steps one mujoco.MjData with mj_step. `MjQuadVectorEnv` steps N simulations on a
-mujoco.batch.Batch thread pool (GIL released) with Batch.step, casts their rays over as many
-threads (GIL released as well), and resets finished environments in the same step (Gymnasium's SAME_STEP autoreset: the last
-observation is in infos["final_obs"], the last info in infos["final_info"]).
+The rays go to mjquad.backends.static_rays (C; the obstacles' bounds computed once, MuJoCo's own
+ray-geom functions): a distance within the depth range equals mj_ray's exactly, and a hit beyond
+the range reads -1 like a miss (the task maps both to the range).
+
+`MjQuadEnv` steps one mujoco.MjData with mj_step. `MjQuadVectorEnv` steps N simulations of the
+drone-only physics_model on a mujoco.batch.Batch thread pool (GIL released) with Batch.step,
+casts their rays against the full scene over as many threads (GIL released as well), and resets
+finished environments in the same step (Gymnasium's SAME_STEP autoreset: the last observation is
+in infos["final_obs"], the last info in infos["final_info"]).
 
 Randomness: environment i owns a NumPy Generator seeded with seed + i, which draws its resets and
 checkpoint stores; environment i of a vector env seeded s therefore matches a single env seeded
@@ -34,6 +37,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from mjquad.backends.cpu_library import cpu_library
 from mjquad.backends.static_rays import StaticRayCaster
 from mjquad.quad.controller import normalized_to_ctbr
 from mjquad.quad.model import build_model, quad_index
@@ -86,6 +90,30 @@ def cpu_model(world: TaskWorld) -> mujoco.MjModel:
     return model
 
 
+def _has_joints(body: mujoco.MjsBody) -> bool:
+    return bool(body.joints) or any(_has_joints(child) for child in body.bodies)
+
+
+def physics_model(world: TaskWorld) -> mujoco.MjModel:
+    """cpu_model without the scene's static geoms, for stepping the drone only.
+
+    With contacts off nothing in the dynamics reads an obstacle, yet mj_kinematics would place
+    all of them at every RK4 stage (~1/3 of a control step in the forest); the rays read the
+    obstacles from the full model instead. Joints, and so the state layout, stay as in cpu_model.
+    """
+    spec = mujoco.MjSpec.from_file(str(world.scene.xml_path))
+    for geom in list(spec.worldbody.geoms):
+        spec.delete(geom)
+    for body in list(spec.worldbody.bodies):
+        if not _has_joints(body):
+            spec.delete(body)
+    model = build_model(spec, world.platform, backend="cpu", camera=world.camera,
+                        timestep_s=world.config.physics_dt_s)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    return model
+
+
 class _SinglePhysics:
     """One simulation on an MjData: mj_step for the substeps, the static ray caster for depth."""
 
@@ -129,19 +157,25 @@ class _SinglePhysics:
         directions (1, nray, 3); the drone's own geoms are excluded."""
         return self.rays.cast(origins_m, directions_world)
 
+    def cast_body(self, origins_m, rotations, directions_body, ids=None) -> np.ndarray:
+        """As cast, with body-frame directions (nray, 3) and rotations (1, 3, 3) body to world
+        (ids: unused, for the batched adapter's signature)."""
+        return self.rays.cast_body(origins_m, rotations, directions_body)
+
 
 class _BatchPhysics:
-    """N simulations on a mujoco.batch.Batch thread pool: Batch.step, and the static ray caster
-    over as many threads for depth."""
+    """N simulations on a mujoco.batch.Batch thread pool: Batch.step on the drone-only
+    physics_model, and the static ray caster on the full scene over as many threads."""
 
-    def __init__(self, model: mujoco.MjModel, num_envs: int, substeps: int, nthread: int,
-                 max_range_m: float):
+    def __init__(self, model: mujoco.MjModel, scene_model: mujoco.MjModel, num_envs: int,
+                 substeps: int, nthread: int, max_range_m: float):
         self.model = model
         self.num_envs = num_envs
         self.batch = mujoco.batch.Batch(model, num_envs, nthread=nthread)
         self.index = quad_index(model)
-        self.rays = StaticRayCaster(model, self.index.body_id, max_range_m,
+        self.rays = StaticRayCaster(scene_model, quad_index(scene_model).body_id, max_range_m,
                                     nthread=self.batch.nthread)
+        self._zero_clock = cpu_library().mjq_zero_clock
         self.substeps = substeps
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
@@ -165,10 +199,16 @@ class _BatchPhysics:
         before = self._instability_counts()
         self._ctrl[:, self._actuators] = commands
         ok = np.ones(self.num_envs, dtype=bool)
+        # MuJoCo's stage timers (clock_gettime, dozens of calls per RK4 step) cost a third of the
+        # drone's physics; a zero clock turns them off while stepping (mjData.timer reads 0).
+        user_clock = mujoco.get_mjcb_time()
+        mujoco.set_mjcb_time(self._zero_clock)
         try:
             self.batch.step(nstep=self.substeps)
         except mujoco.batch.SimulationError as error:  # the failed ones kept their old state
             ok[error.ids] = False
+        finally:
+            mujoco.set_mjcb_time(user_clock)
         return ok & (self._instability_counts() == before)
 
     def read(self) -> PhysicsState:
@@ -182,6 +222,10 @@ class _BatchPhysics:
         whose origins (n, 3) and directions (n, nray, 3) are given (the scene is static, so
         which envs they are does not matter)."""
         return self.rays.cast(origins_m, directions_world)
+
+    def cast_body(self, origins_m, rotations, directions_body, ids=None) -> np.ndarray:
+        """As cast, with body-frame directions (nray, 3) and rotations (n, 3, 3) body to world."""
+        return self.rays.cast_body(origins_m, rotations, directions_body)
 
 
 class CpuTaskRunner:
@@ -213,10 +257,9 @@ class CpuTaskRunner:
         if not self.config.uses_depth:
             return np.full((n, 144), -1.0)
         rotation = rotation_matrix_from_quaternion(physics.quaternion)  # (n, 3, 3)
-        directions = np.einsum("nij,rj->nri", rotation, self.world.context.ray_directions_body)
-        if ids is None:
-            return self.physics.cast(physics.position_m, directions)
-        return self.physics.cast(physics.position_m, directions, ids=ids)
+        # The caster turns the body-frame directions itself (per env, inside its threads).
+        return self.physics.cast_body(physics.position_m, rotation,
+                                      self.world.context.ray_directions_body, ids=ids)
 
     def reset(self, ids) -> np.ndarray:
         """Start new episodes for envs `ids` (int array); returns their observations."""
@@ -391,8 +434,10 @@ class MjQuadVectorEnv(VectorEnv):
         self.config = self.world.config
         self.num_envs = int(num_envs)
         self.model = cpu_model(self.world)
-        self.physics = _BatchPhysics(self.model, self.num_envs, self.config.physics_substeps,
-                                     nthread, self.config.depth_max_range_m)
+        self.physics_model = physics_model(self.world)
+        self.physics = _BatchPhysics(self.physics_model, self.model, self.num_envs,
+                                     self.config.physics_substeps, nthread,
+                                     self.config.depth_max_range_m)
         self.runner = CpuTaskRunner(self.world, self.physics, [None] * self.num_envs)
         self.single_observation_space, self.single_action_space = _spaces(self.config)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)

@@ -7,7 +7,8 @@ border, so it reads the border value (the world beyond the grid is treated like 
 
 The query functions are written once for NumPy and JAX (`xp=numpy` or `xp=jax.numpy`): they use
 only indexing and elementwise operations, accept any leading batch dimensions, and are jittable
-and vmappable.
+and vmappable. With NumPy, `sdf_value` on a float32 grid and float64 points runs the same
+arithmetic compiled (trilinear.c, bit-identical results, ~5x faster) when the package is built.
 
 Collision test (thesis §3.5, eq. 3.19): the drone collides when `sdf_value(position) < r`, with
 `r` the radius of the sphere that encloses the drone.
@@ -15,6 +16,7 @@ Collision test (thesis §3.5, eq. 3.19): the drone collides when `sdf_value(posi
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import json
 from dataclasses import dataclass
@@ -46,23 +48,75 @@ def _grid_coordinates(values_shape, origin, spacing_m, points, xp):
     return i0.astype(xp.int32), t
 
 
-def _corner_values(values, i0):
-    """The 8 voxel values around each point, as c[a][b][c] with a, b, c in {0, 1} (each (...,))."""
-    ix, iy, iz = i0[..., 0], i0[..., 1], i0[..., 2]
-    return [
-        [[values[ix + a, iy + b, iz + c] for c in (0, 1)] for b in (0, 1)] for a in (0, 1)
-    ]
+def _corner_values(values, i0, xp):
+    """The 8 voxel values around each point, as c[a][b][c] with a, b, c in {0, 1} (each (...,)).
+
+    One gather from the flattened grid at base + offset, with the 8 corner offsets on a leading
+    axis so that each corner's values come out contiguous (8 fancy-indexed 3-D lookups cost
+    several times more).
+    """
+    nx, ny, nz = values.shape
+    index_dtype = xp.int32 if nx * ny * nz < 2**31 else xp.int64
+    i0 = i0.astype(index_dtype)
+    base = (i0[..., 0] * ny + i0[..., 1]) * nz + i0[..., 2]  # (...,) flat index of corner 000
+    offsets = xp.asarray([a * ny * nz + b * nz + c for a in (0, 1) for b in (0, 1) for c in (0, 1)],
+                         dtype=index_dtype)  # (8,) ordered a, b, c
+    corners = xp.reshape(values, (-1,))[xp.reshape(offsets, (8,) + (1,) * base.ndim) + base]
+    return [[[corners[4 * a + 2 * b + c] for c in (0, 1)] for b in (0, 1)] for a in (0, 1)]
 
 
 def _lerp(low, high, t):
     return low + t * (high - low)
 
 
+_TRILINEAR_LIBRARY_PATTERN = "libmjquad_sdf*.so"
+_trilinear_function = None  # the compiled lookup once loaded; False if the library is missing
+
+
+def _compiled_trilinear():
+    """mjq_sdf_trilinear from the built library, or None when the package was not built."""
+    global _trilinear_function
+    if _trilinear_function is None:
+        candidates = sorted(Path(__file__).resolve().parent.glob(_TRILINEAR_LIBRARY_PATTERN))
+        _trilinear_function = False
+        if candidates:
+            function = ctypes.CDLL(str(candidates[-1])).mjq_sdf_trilinear
+            pointer = ctypes.c_void_p
+            function.argtypes = [pointer, ctypes.c_int, ctypes.c_int, ctypes.c_int, pointer,
+                                 ctypes.c_double, pointer, ctypes.c_ssize_t, pointer]
+            function.restype = None
+            _trilinear_function = function
+    return _trilinear_function or None
+
+
+def _sdf_value_compiled(values, origin, spacing_m, points):
+    """sdf_value for NumPy arrays through trilinear.c, or None where it does not apply (another
+    dtype than float32 values and float64 points, or the library is not built)."""
+    function = _compiled_trilinear()
+    if function is None or not (isinstance(values, np.ndarray) and values.dtype == np.float32
+                                and values.ndim == 3 and isinstance(points, np.ndarray)
+                                and points.dtype == np.float64 and points.shape[-1:] == (3,)):
+        return None
+    # float64 origin and spacing are exact conversions of what NumPy would promote them to.
+    origin = np.ascontiguousarray(origin, dtype=np.float64).reshape(3)
+    values = np.ascontiguousarray(values)
+    flat_points = np.ascontiguousarray(points).reshape(-1, 3)  # (P, 3)
+    count = flat_points.shape[0]
+    out = np.empty(count, dtype=np.float64)
+    function(values.ctypes.data, *values.shape, origin.ctypes.data, float(spacing_m),
+             flat_points.ctypes.data, count, out.ctypes.data)
+    return out.reshape(points.shape[:-1])
+
+
 def sdf_value(values, origin, spacing_m, points, xp=np):
     """Trilinearly interpolated signed distance (m) at `points` (..., 3) (m); returns (...,)."""
+    if xp is np:
+        compiled = _sdf_value_compiled(values, origin, spacing_m, points)
+        if compiled is not None:
+            return compiled
     values = xp.asarray(values)
     i0, t = _grid_coordinates(values.shape, origin, spacing_m, points, xp)
-    c = _corner_values(values, i0)
+    c = _corner_values(values, i0, xp)
     tx, ty, tz = t[..., 0], t[..., 1], t[..., 2]
     along_x = [[_lerp(c[0][b][k], c[1][b][k], tx) for k in (0, 1)] for b in (0, 1)]
     along_y = [_lerp(along_x[0][k], along_x[1][k], ty) for k in (0, 1)]
@@ -78,7 +132,7 @@ def sdf_value_and_gradient(values, origin, spacing_m, points, xp=np):
     """
     values = xp.asarray(values)
     i0, t = _grid_coordinates(values.shape, origin, spacing_m, points, xp)
-    c = _corner_values(values, i0)
+    c = _corner_values(values, i0, xp)
     tx, ty, tz = t[..., 0], t[..., 1], t[..., 2]
 
     def bilinear(c00, c01, c10, c11, u, v):
