@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mjquad.task.config import RewardCoefficients
+from mjquad.task.config import RewardCoefficients, default_task_config
 from mjquad.task.reward import (
     REWARD_TERMS,
     obstacle_avoidance,
@@ -57,6 +57,13 @@ def test_speed_scale_and_velocity_penalty_cases():
     np.testing.assert_allclose(
         velocity_penalty(speeds, V_MIN, V_MAX),
         [20.0**0.5, 20.0**0.25, 0.0, 0.0, 0.0, 10.0**1.0, 10.0**2.5])
+
+
+def test_too_fast_penalty_is_capped_at_the_configured_excess():
+    speeds = np.array([5.5, 6.0, 7.0, 25.0])
+    np.testing.assert_allclose(velocity_penalty(speeds, V_MIN, V_MAX, max_excess_mps=1.0),
+                               [10.0**0.5, 10.0, 10.0, 10.0])
+    assert default_task_config().velocity_penalty_max_excess_mps == 1.0
 
 
 @given(st.floats(5.001, 20.0))

@@ -64,6 +64,9 @@ class TaskConfig:
     # Upper soft speed limit v_max by training progress in [0, 1] (set by the trainer).
     speed_limit_schedule: tuple = DEFAULT_SPEED_LIMIT_SCHEDULE
     training_progress: float = 0.0  # fraction of training done, drives speed_limit_schedule
+    # Cap of the excess speed |v| - v_max in the exponent of the too-fast velocity penalty
+    # (eq. 4.10): r_V <= 10^cap. The thesis leaves it unbounded (see mjquad/task/reward.py).
+    velocity_penalty_max_excess_mps: float = 1.0
     d_gp_max_m: float = 2.0  # farther than this from the guiding path terminates (thesis: no value)
     # Penalties (orientation, angular velocity, velocity, obstacle avoidance) are multiplied by
     # this factor in the first `reduced_penalty_steps` steps of an episode (§5.1: lowered, no
@@ -99,6 +102,7 @@ class TaskConfig:
         _check_positive("control_dt_s", self.control_dt_s)
         _check_positive("time_limit_s", self.time_limit_s)
         _check_positive("d_gp_max_m", self.d_gp_max_m)
+        _check_positive("velocity_penalty_max_excess_mps", self.velocity_penalty_max_excess_mps)
         _check_positive("depth_max_range_m", self.depth_max_range_m)
         _check_positive("depth_fov_deg", self.depth_fov_deg)
         _check_positive("checkpoint_spacing_m", self.checkpoint_spacing_m)

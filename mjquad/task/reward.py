@@ -13,6 +13,9 @@ Deviations that the equations leave open, and what is done here:
 - Variants without depth have no depth measurements: r_OA = 0.
 - Exponents of the speed terms are clipped to +-SPEED_EXPONENT_CAP so that no value (of either
   branch of a `where`) overflows float32; the cap is far beyond any speed the platform reaches.
+- The too-fast branch of r_V (eq. 4.10) is bounded: its exponent |v|-v_max is capped at
+  TaskConfig.velocity_penalty_max_excess_mps (1 m/s: r_V <= 10), the thesis's value up to there.
+  Uncapped, early random flight at 3-4x the 5 m/s limit returned -1e9 per episode in training.
 - In the first `reduced_penalty_steps` steps of an episode the penalty terms (orientation,
   angular velocity, velocity, obstacle avoidance) are multiplied by `reduced_penalty_factor`.
 - r_C (eq. 4.12) is 1 on any crash: obstacle collision, too far from the guiding path, out of
@@ -51,9 +54,14 @@ def speed_scale(speed_mps, v_min_mps, v_max_mps, xp=np):
     )
 
 
-def velocity_penalty(speed_mps, v_min_mps, v_max_mps, xp=np):
-    """r_V of eq. 4.10: 10^(|v|-v_max) above v_max, 20^(v_min-|v|) below v_min, else 0."""
-    above = xp.clip(speed_mps - v_max_mps, -SPEED_EXPONENT_CAP, SPEED_EXPONENT_CAP)
+def velocity_penalty(speed_mps, v_min_mps, v_max_mps, xp=np, max_excess_mps=SPEED_EXPONENT_CAP):
+    """r_V of eq. 4.10: 10^(|v|-v_max) above v_max, 20^(v_min-|v|) below v_min, else 0.
+
+    The excess |v|-v_max in the exponent is capped at max_excess_mps (TaskConfig.
+    velocity_penalty_max_excess_mps): uncapped, a random early policy reaching 20 m/s under a
+    5 m/s limit earns 10^15 per step, which swamps every other return and the value function.
+    """
+    above = xp.clip(speed_mps - v_max_mps, -SPEED_EXPONENT_CAP, max_excess_mps)
     below = xp.clip(v_min_mps - speed_mps, -SPEED_EXPONENT_CAP, SPEED_EXPONENT_CAP)
     return xp.where(
         speed_mps > v_max_mps,
@@ -114,6 +122,7 @@ def reward_terms(
     non_finite,
     constrains_yaw: bool,
     uses_depth: bool,
+    velocity_max_excess_mps: float = SPEED_EXPONENT_CAP,
     xp=np,
 ):
     """Unscaled terms r_* of eq. 4.2–4.12, each (...,), keyed by REWARD_TERMS.
@@ -142,7 +151,8 @@ def reward_terms(
         "waypoint": waypoint,  # eq. 4.7
         "orientation": xp.exp(d_o) - 1.0,  # eq. 4.8
         "angular_velocity": xp.linalg.norm(body_rates_radps, axis=-1),  # eq. 4.9
-        "velocity": velocity_penalty(speed_mps, v_min_mps, v_max_mps, xp),  # eq. 4.10
+        "velocity": velocity_penalty(speed_mps, v_min_mps, v_max_mps, xp,
+                                     velocity_max_excess_mps),  # eq. 4.10, bounded
         "obstacle_avoidance": avoidance,  # eq. 4.11
     }
     # A non-finite state makes every term meaningless: keep only the crash penalty.

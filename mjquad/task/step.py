@@ -240,6 +240,7 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
         non_finite=termination.non_finite,
         constrains_yaw=config.constrains_yaw,
         uses_depth=config.uses_depth,
+        velocity_max_excess_mps=config.velocity_penalty_max_excess_mps,
         xp=xp,
     )
     reward, scaled = scale_terms(
