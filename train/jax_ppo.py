@@ -57,6 +57,9 @@ class PPOConfig:
     """PPO ratio clipping range"""
     clip_value_loss: bool = False
     """clip the value update to clip_coef around the rollout's value prediction"""
+    reward_scale: float = 1.0
+    """factor on the rewards the value function and advantages see (returns of thousands, as
+    Table 5.1's coefficients give, make the value loss dominate the clipped gradient)"""
     ent_coef: float = 0.0
     """entropy bonus coefficient"""
     vf_coef: float = 0.5
@@ -271,7 +274,8 @@ class JaxPPO:
             episodes, log_sums = self._track_episodes(episodes, log_sums, next_state, done)
             rollout_stats = update_stats(rollout_stats, env_state.obs)
             transition = Transition(
-                obs_norm, action, log_prob, value, next_state.reward.astype(jnp.float32), terminated, done, terminal_value
+                obs_norm, action, log_prob, value, cfg.reward_scale * next_state.reward.astype(jnp.float32),
+                terminated, done, terminal_value,
             )
             return (next_state, episodes, rollout_stats, log_sums, rng), transition
 
