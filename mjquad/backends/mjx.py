@@ -8,7 +8,9 @@ order of operations as the CPU backend (mjquad.backends.mujoco_cpu):
   action a (4,) --clip--> CTBR command [f_T N, omega rad/s] (controller.normalized_to_ctbr)
   -> `physics_substeps` substeps of the JAX twin of the CTBR plugin (quad.twin.make_mjx_substep:
      controller output as motor ctrl, drag as xfrc_applied, one RK4 mjx.step each)
-  -> the 144 depth rays cast once with mjx.ray from the body origin (the drone body excluded)
+  -> the 144 depth rays cast once from the body origin (the drone body excluded): by
+     mjquad.backends.mjx_rays (analytic, the nearest geoms only) when the scene's hittable geoms
+     are planes, spheres, capsules and boxes, else by mjx.ray against every geom (a warning says so)
   -> task_step -> auto-reset of a finished episode in the same step.
 
 The auto-reset casts no rays: under vmap every environment would pay for them at every step.
@@ -40,6 +42,7 @@ Gymnasium IDs of mjquad.envs, whose docstring holds their version history.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from typing import NamedTuple, Sequence
 
 import jax
@@ -52,6 +55,13 @@ from mujoco import mjx
 from mjquad.envs import MULTI_TRACK_PREFIX, SCENES, VERSION, resolve_tracks
 from mjquad.quad.controller import normalized_to_ctbr
 from mjquad.quad.model import build_model, quad_index
+from mjquad.backends.mjx_rays import (
+    RayScene,
+    build_ray_scene,
+    cast_rays,
+    scene_max_candidates,
+    unsupported_geom_types,
+)
 from mjquad.backends.mjx_start_depths import (
     expand_pooled,
     record_checkpoint_depths,
@@ -84,6 +94,10 @@ ACTION_SIZE = 4
 TERMINATION_METRICS = ("success", "collision", "too_far", "out_of_bounds", "non_finite")
 STEP_METRICS = ("speed_mps", "waypoints_passed", "waypoint_passed", "arclength_m",
                 "distance_to_path_m")
+# Culling of the depth cast (mjquad.backends.mjx_rays): geoms within ray range of the drone, and
+# how many of them the culling dropped (> 0: depth may miss an obstacle; raise the scene's
+# max_candidates). Both -1 on the mjx.ray path, 0 without depth.
+DEPTH_METRICS = ("depth_geoms_in_range", "depth_geoms_culled")
 
 
 class UnknownEnvIdError(ValueError):
@@ -138,12 +152,15 @@ class MjxQuadEnv:
     """Perception-aware quadrotor flight on one track set, one environment on MJX (functional).
 
     tracks: track names or .yaml paths of one scene; config: TaskConfig (default: the thesis's);
-    platform: mjquad.quad.params.Platform (default models/platform.yaml).
+    platform: mjquad.quad.params.Platform (default models/platform.yaml); max_ray_candidates:
+    geoms of each type the depth rays test per step (mjx_rays culling), "scene" for the scene's
+    measured choice (mjx_rays.scene_max_candidates), None for all.
     """
 
     action_size = ACTION_SIZE
 
-    def __init__(self, tracks: Sequence[str], config: TaskConfig | None = None, platform=None):
+    def __init__(self, tracks: Sequence[str], config: TaskConfig | None = None, platform=None,
+                 max_ray_candidates: int | None | str = "scene"):
         self.world = load_task_world(tracks, config, platform)
         self.config: TaskConfig = self.world.config
         self.platform = self.world.platform
@@ -152,6 +169,7 @@ class MjxQuadEnv:
         self.index = quad_index(self.model)
         self.mjx_model = mjx.put_model(self.model)
         self._scene_data = self._forward_data()
+        self._ray_scene = self._build_ray_scene(max_ray_candidates)
         self._substep = make_mjx_substep(self.model, self.platform)
         self._context = _context_as_jax(self.world.context)
         self._enabled_tracks = jnp.asarray(self.world.enabled_tracks)
@@ -177,6 +195,26 @@ class MjxQuadEnv:
         data = mujoco.MjData(self.model)
         mujoco.mj_forward(self.model, data)
         return mjx.put_data(self.model, data)
+
+    def _build_ray_scene(self, max_candidates) -> RayScene | None:
+        """The static geoms for mjx_rays, or None (mjx.ray path) for other geom types."""
+        missing = unsupported_geom_types(self.model, self.index.body_id)
+        if missing:
+            warnings.warn(f"scene {self.world.scene.name} has hittable geoms of types {missing}: "
+                          "depth rays fall back to mjx.ray against every geom (slow)",
+                          stacklevel=3)
+            return None
+        if max_candidates == "scene":
+            max_candidates = scene_max_candidates(self.world.scene.name)
+        data = mujoco.MjData(self.model)
+        mujoco.mj_forward(self.model, data)
+        return build_ray_scene(self.model, data, self.index.body_id,
+                               self.config.depth_max_range_m, max_candidates)
+
+    @property
+    def depth_caster(self) -> str:
+        """Which path casts the depth rays: "mjx_rays" or "mjx.ray"."""
+        return "mjx.ray" if self._ray_scene is None else "mjx_rays"
 
     # ----- physics: the backend's own part -----
     def _write_start(self, position_m, quaternion, velocity_mps, body_rates_radps) -> mjx.Data:
@@ -204,22 +242,37 @@ class MjxQuadEnv:
 
     def cast_depths(self, position_m, quaternion):
         """(144,) ray distances (m, -1 for no hit) from the body origin at position_m (3,) with
-        attitude quaternion (4,); all misses (no ray cast) when the observation has no depth."""
+        attitude quaternion (4,); all misses (no ray cast) when the observation has no depth.
+        On the mjx_rays path hits beyond depth_max_range_m read -1 as well (on the mjx.ray path
+        they keep their distance; the pooling clips both to the range alike)."""
+        depths, _ = self.cast_depths_counted(position_m, quaternion)
+        return depths
+
+    def cast_depths_counted(self, position_m, quaternion):
+        """As cast_depths, with the culling counts {DEPTH_METRICS name: () float32}."""
         if not self.config.uses_depth:
-            return jnp.full((NUM_RAYS,), -1.0)
+            zero = jnp.zeros((), jnp.float32)
+            return jnp.full((NUM_RAYS,), -1.0), {name: zero for name in DEPTH_METRICS}
         rotation = rotation_matrix_from_quaternion(quaternion, jnp)  # (3, 3)
         directions = self._context.ray_directions_body @ rotation.T  # (144, 3) world
+        if self._ray_scene is not None:
+            cast = cast_rays(self._ray_scene, position_m, directions)
+            return cast.distance_m, {
+                "depth_geoms_in_range": cast.in_range.astype(jnp.float32),
+                "depth_geoms_culled": cast.culled_in_range.astype(jnp.float32)}
 
         def cast(direction):
             distance, _ = mjx.ray(self.mjx_model, self._scene_data, position_m, direction,
                                   bodyexclude=self.index.body_id)
             return distance
 
-        return jax.vmap(cast)(directions)
+        not_counted = jnp.full((), -1.0, jnp.float32)
+        return jax.vmap(cast)(directions), {name: not_counted for name in DEPTH_METRICS}
 
     def _depths(self, physics: PhysicsState):
-        """(1, 144) ray distances at the drone's state (batch of one)."""
-        return self.cast_depths(physics.position_m[0], physics.quaternion[0])[None, :]
+        """(1, 144) ray distances at the drone's state (batch of one), and the culling counts."""
+        depths, counts = self.cast_depths_counted(physics.position_m[0], physics.quaternion[0])
+        return depths[None, :], counts
 
     def pooled_depths(self, depths_m):
         """(..., 16) min-pooled depths of (..., 144) ray distances, as the observation has them."""
@@ -288,7 +341,7 @@ class MjxQuadEnv:
             start_key, self._initial_store, self._initial_checkpoint_depths, progress)
         zero = jnp.zeros((), jnp.float32)
         metrics = {f"reward/{name}": zero for name in REWARD_TERMS}
-        metrics.update({name: zero for name in TERMINATION_METRICS + STEP_METRICS})
+        metrics.update({name: zero for name in TERMINATION_METRICS + STEP_METRICS + DEPTH_METRICS})
         metrics["nonfinite_action"] = zero
         info = {
             "terminal_obs": obs,
@@ -316,7 +369,7 @@ class MjxQuadEnv:
         data, rotor_speeds = self._run_substeps(state.physics, command, state.rotor_speeds_radps,
                                                 state.drag_coefficients)
         physics = self._read(data, rotor_speeds)
-        depths = self._depths(physics)
+        depths, depth_counts = self._depths(physics)
         rng, store_key, reset_key = jax.random.split(state.rng, 3)
         store_uniform = jax.random.uniform(store_key, (1,))
         result = task_step(self.config, self._context, state.task, physics, depths,
@@ -347,6 +400,7 @@ class MjxQuadEnv:
                         for name in TERMINATION_METRICS})
         metrics.update({name: result.info[name][0].astype(jnp.float32) for name in STEP_METRICS})
         metrics["nonfinite_action"] = nonfinite
+        metrics.update(depth_counts)
         info = dict(state.info)
         info.update(
             terminal_obs=result.observation[0],
