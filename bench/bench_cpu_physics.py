@@ -1,10 +1,11 @@
 """CPU physics throughput of the quadrotor with the compiled CTBR plugin.
 
-Control at 100 Hz with 5 physics substeps of 2 ms (RK4), sensors off (the task casts depth rays
-once per control step itself). Reports control steps per second for one environment (mj_step
-loop) and for mujoco.batch (nsim 256, 2 threads), with the machine it ran on.
+Control at 100 Hz with N physics substeps of 10/N ms (RK4; default N = 2, the task's default),
+sensors off (the task casts depth rays once per control step itself). Reports control steps per
+second for one environment (mj_step loop) and for mujoco.batch (nsim 256, 2 threads), with the
+machine it ran on.
 
-    python bench/bench_cpu_physics.py [--seconds 3]
+    python bench/bench_cpu_physics.py [--seconds 3] [--substeps 5]
 """
 
 import argparse
@@ -19,9 +20,9 @@ import numpy as np
 import mjquad
 from mjquad.quad.model import build_model, quad_index
 from mjquad.quad.params import load_platform
+from mjquad.task.config import default_task_config
 
-SUBSTEPS = 5
-TIMESTEP_S = 0.002
+CONTROL_DT_S = 0.01
 
 
 def cpu_name() -> str:
@@ -43,7 +44,7 @@ def _commands(platform, n):
     return np.column_stack([thrust, rates])
 
 
-def bench_single(model, platform, seconds):
+def bench_single(model, platform, seconds, substeps):
     data = mujoco.MjData(model)
     index = quad_index(model)
     actuators = list(index.actuator_ids)
@@ -52,14 +53,14 @@ def bench_single(model, platform, seconds):
     while time.perf_counter() - start < seconds:
         for command in commands:
             data.ctrl[actuators] = command
-            for _ in range(SUBSTEPS):
+            for _ in range(substeps):
                 mujoco.mj_step(model, data)
         steps += len(commands)
         mujoco.mj_resetData(model, data)
     return steps / (time.perf_counter() - start)
 
 
-def bench_batch(model, platform, seconds, nsim, nthread):
+def bench_batch(model, platform, seconds, nsim, nthread, substeps):
     batch = mujoco.batch.Batch(model, nsim=nsim, nthread=nthread)
     batch.reset()
     ctrl = batch.bind("ctrl")
@@ -68,7 +69,7 @@ def bench_batch(model, platform, seconds, nsim, nthread):
     while time.perf_counter() - start < seconds:
         for _ in range(50):
             ctrl[:] = commands
-            batch.step(nstep=SUBSTEPS)
+            batch.step(nstep=substeps)
         steps += 50 * nsim
         batch.reset()
     return steps / (time.perf_counter() - start)
@@ -79,20 +80,23 @@ def main(argv=None) -> int:
     parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement (s)")
     parser.add_argument("--nsim", type=int, default=256)
     parser.add_argument("--nthread", type=int, default=2)
+    parser.add_argument("--substeps", type=int, default=default_task_config().physics_substeps,
+                        help="physics substeps per 10 ms control step (default: the task's)")
     args = parser.parse_args(argv)
+    substeps, timestep_s = args.substeps, CONTROL_DT_S / args.substeps
 
     platform = load_platform()
-    model = build_model(platform=platform, timestep_s=TIMESTEP_S)
+    model = build_model(platform=platform, timestep_s=timestep_s)
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
     print(f"machine: {cpu_name()}, {os.cpu_count()} logical cores; Python {host.python_version()}, "
           f"mujoco {mujoco.__version__}, mjquad {mjquad.__version__}")
-    print(f"control 100 Hz = {SUBSTEPS} RK4 substeps of {TIMESTEP_S * 1000:g} ms, sensors off")
-    single = bench_single(model, platform, args.seconds)
+    print(f"control 100 Hz = {substeps} RK4 substeps of {timestep_s * 1000:g} ms, sensors off")
+    single = bench_single(model, platform, args.seconds, substeps)
     print(f"one env (mj_step loop):        {single:12,.0f} control steps/s "
-          f"({single * SUBSTEPS:,.0f} mj_step/s)")
-    batched = bench_batch(model, platform, args.seconds, args.nsim, args.nthread)
+          f"({single * substeps:,.0f} mj_step/s)")
+    batched = bench_batch(model, platform, args.seconds, args.nsim, args.nthread, substeps)
     print(f"mujoco.batch nsim {args.nsim}, {args.nthread} threads: {batched:12,.0f} control steps/s "
-          f"({batched * SUBSTEPS:,.0f} mj_step/s)")
+          f"({batched * substeps:,.0f} mj_step/s)")
     return 0
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mjquad.quad.controller import quat_to_rotation
 from mjquad.task.config import ObservationVariant
 
 DEPTH_GRID_SIZE = 12  # rays per side of the depth grid
@@ -44,18 +45,12 @@ def observation_size(variant) -> int:
 
 
 def rotation_matrix_from_quaternion(quaternion, xp=np):
-    """Body-to-world rotation matrices (..., 3, 3) from unit quaternions (..., 4) [w, x, y, z].
+    """Body-to-world rotation matrices (..., 3, 3) from quaternions (..., 4) [w, x, y, z].
 
-    The quaternion is normalised first, so MuJoCo's slightly drifted quaternions are fine.
+    The quaternion is normalised first, so MuJoCo's slightly drifted quaternions are fine. The
+    platform's controller owns the formula; the task reads it from there.
     """
-    q = quaternion / xp.linalg.norm(quaternion, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    rows = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ]
-    return xp.stack([xp.stack(row, axis=-1) for row in rows], axis=-2)
+    return quat_to_rotation(quaternion, xp)
 
 
 def yaw_quaternion(yaw_rad, xp=np):
