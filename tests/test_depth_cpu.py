@@ -192,3 +192,21 @@ def test_zero_clock_is_scoped_to_the_vector_env_step():
         mujoco.set_mjcb_time(None)
     assert cpu_library().mjq_zero_clock() == 0.0
     env.close()
+
+
+def test_a_model_without_materials_casts_like_mj_ray():
+    model = mujoco.MjModel.from_xml_string("""
+        <mujoco><worldbody>
+          <geom type="box" pos="3 0 0" size="0.5 2 2"/>
+          <geom type="box" pos="0 4 0" size="2 0.5 2" rgba="1 1 1 0"/>
+        </worldbody></mujoco>""")
+    assert model.nmat == 0
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    directions = np.array([[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]])
+    origins = np.zeros((1, 3))
+    distance = StaticRayCaster(model, -1, RANGE_M).cast(origins, directions)
+    expected, _ = mj_ray_reference(model, data, origins, directions, -1, RANGE_M)
+    # The box ahead is hit at 2.5 m; the transparent one and empty space read as misses.
+    np.testing.assert_array_equal(distance, expected)
+    np.testing.assert_allclose(distance[0], [2.5, -1.0, -1.0])

@@ -147,6 +147,10 @@ def test_cli_eval_every_writes_the_flights_of_an_sb3_run(tmp_path):
         assert (folder / "trajectory.png").stat().st_size > 10_000
     logged = [row for row in read_csv(run_dir / "progress.csv") if row.get("eval/return")]
     assert sorted(int(row["env_steps"]) for row in logged) == [64, 128]
+    # The exported policy carries the task config and the platform it was trained with.
+    policy = Policy.load(run_dir / "policy.npz")
+    assert policy.env_config["physics_substeps"] == 2
+    assert policy.platform_params["mass_kg"] == 0.85
 
 
 def test_cli_toy_env_trains_without_flights(tmp_path, capsys):

@@ -273,7 +273,7 @@ def _run_jax(args, config, run_dir: Path) -> int:
 
 
 def _run_sb3(args, config, run_dir: Path) -> int:
-    from mjquad_train.envs import make_vec_env
+    from mjquad_train.envs import env_descriptions, make_vec_env
     from mjquad_train.logging import RunLogger
     from mjquad_train.sb3_ppo import (
         export_sb3_policy, load_sb3_checkpoint, make_sb3_ppo, save_sb3_checkpoint, train_sb3, wrap_env,
@@ -300,7 +300,9 @@ def _run_sb3(args, config, run_dir: Path) -> int:
     wall_s = time.perf_counter() - started
     save_sb3_checkpoint(checkpoint_dir, model, config)
     metadata = {"env_id": args.env, "wall_s": wall_s, "device": config.device, "command": " ".join(sys.argv)}
-    policy = export_sb3_policy(model, metadata=metadata)
+    # The SB3 adapter wraps our vector env, which knows the task config and the platform.
+    env_config, platform_params = env_descriptions(getattr(venv, "vector_env", venv))
+    policy = export_sb3_policy(model, env_config, platform_params, metadata=metadata)
     policy.save(run_dir / "policy.npz")
     evaluator.finish(model.num_timesteps, policy)
     logger.close()

@@ -27,6 +27,7 @@ s + i, action for action.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Sequence
 
 import gymnasium
@@ -448,6 +449,11 @@ class MjQuadVectorEnv(VectorEnv):
     @property
     def track_names(self) -> tuple:
         return self.world.track_names
+
+    @property
+    def platform_params(self) -> dict:
+        """The platform parameters as a plain dict (stored with trained policies)."""
+        return dataclasses.asdict(self.world.platform)
 
     def set_training_progress(self, progress: float) -> None:
         """Fraction of training done, in [0, 1]: sets v_max of the episodes that start next."""

@@ -36,9 +36,10 @@ class RayModelError(ValueError):
 def hittable_geoms(model: mujoco.MjModel, exclude_body: int) -> np.ndarray:
     """Ids of the geoms mj_ray tests (geomgroup=None, flg_static=1) minus those of exclude_body."""
     geoms = np.arange(model.ngeom)
-    material = model.geom_matid
-    alpha = np.where(material >= 0, model.mat_rgba[np.maximum(material, 0), 3],
-                     model.geom_rgba[:, 3])
+    alpha = model.geom_rgba[:, 3].copy()
+    if model.nmat:  # a geom with a material takes the material's alpha
+        material = model.geom_matid
+        alpha = np.where(material >= 0, model.mat_rgba[np.maximum(material, 0), 3], alpha)
     visible = alpha != 0  # mj_ray skips fully transparent geoms (own rgba or material's)
     return geoms[visible & (model.geom_bodyid != exclude_body)].astype(np.int32)
 
