@@ -251,3 +251,18 @@ def test_other_ids_make_step_and_pass_the_checkers(env_id):
     gymnasium_check_env(env.unwrapped, skip_render_check=True)
     sb3_check_env(env.unwrapped, warn=False)
     env.close()
+
+
+def test_sb3_adapter_passes_training_progress_to_the_speed_curriculum():
+    """The SB3 trainer raises v_max through env_method, as the schedule of TaskConfig says."""
+    venv = SB3VecEnvAdapter(gymnasium.make_vec("MjQuad-Forest-v0", num_envs=2,
+                                               vectorization_mode="vector_entry_point"))
+    schedule = default_task_config()
+    for progress in (0.0, 0.8):
+        venv.env_method("set_training_progress", progress)
+        venv.seed(0)
+        venv.reset()
+        venv.step_async(np.zeros((2, 4)))
+        _, _, _, infos = venv.step_wait()
+        assert [info["speed_limit_mps"] for info in infos] == [schedule.speed_limit_mps(progress)] * 2
+    assert schedule.speed_limit_mps(0.8) == 15.0

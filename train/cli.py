@@ -290,7 +290,12 @@ def _run_sb3(args, config, run_dir: Path) -> int:
     bar = _progress_bar(args, config.total_timesteps, model.num_timesteps)
     evaluator = _evaluator(args, run_dir, logger, config.total_timesteps, model.num_timesteps)
 
+    # The speed curriculum (§4.3) follows the fraction of training done, as in the JAX trainer.
+    follows_progress = hasattr(getattr(venv, "vector_env", None), "set_training_progress")
+
     def on_update(env_steps, scalars):
+        if follows_progress:
+            venv.env_method("set_training_progress", min(env_steps / config.total_timesteps, 1.0))
         logger.write(env_steps, scalars)
         _show_progress(bar, env_steps, scalars)
         evaluator.maybe_evaluate(env_steps, lambda: export_sb3_policy(model))
