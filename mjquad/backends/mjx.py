@@ -54,7 +54,7 @@ from mujoco import mjx
 
 from mjquad.envs import MULTI_TRACK_PREFIX, SCENES, VERSION, resolve_tracks
 from mjquad.quad.controller import normalized_to_ctbr
-from mjquad.quad.model import build_model, quad_index
+from mjquad.quad.model import quad_index
 from mjquad.backends.mjx_rays import (
     RayScene,
     build_ray_scene,
@@ -86,7 +86,7 @@ from mjquad.task.observation import (
 from mjquad.task.reward import REWARD_TERMS
 from mjquad.task.step import PhysicsState, TaskContext, TaskState, begin_episodes, task_step
 from mjquad.task.tracks import bank_as
-from mjquad.task.world import TaskWorld, load_task_world
+from mjquad.task.world import TaskWorld, load_task_world, world_model
 from mjquad.track import list_tracks
 
 ACTION_SIZE = 4
@@ -132,11 +132,7 @@ def _context_as_jax(context: TaskContext) -> TaskContext:
 
 def build_mjx_model(world: TaskWorld) -> mujoco.MjModel:
     """The scene with the quadrotor for MJX (plain motors), sensors and contacts off."""
-    model = build_model(world.scene.xml_path, world.platform, backend="mjx", camera=world.camera,
-                        timestep_s=world.config.physics_dt_s)
-    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-    return model
+    return world_model(world, "mjx")
 
 
 def speed_limit_mps(config: TaskConfig, training_progress):

@@ -53,7 +53,7 @@ from mjquad.task.config import TaskConfig
 from mjquad.task.observation import observation_size, rotation_matrix_from_quaternion
 from mjquad.task.reward import REWARD_TERMS
 from mjquad.task.step import PhysicsState, StepResult, begin_episodes, task_step
-from mjquad.task.world import TaskWorld, load_task_world
+from mjquad.task.world import TaskWorld, load_task_world, world_model
 
 # MuJoCo warnings that mean the state blew up (MuJoCo then resets the simulation by itself).
 _INSTABILITY_WARNINGS = (
@@ -84,11 +84,7 @@ def check_actions(actions, num_envs: int) -> np.ndarray:
 
 def cpu_model(world: TaskWorld) -> mujoco.MjModel:
     """The scene with the quadrotor for the CPU engine, sensors and contacts off."""
-    model = build_model(world.scene.xml_path, world.platform, backend="cpu", camera=world.camera,
-                        timestep_s=world.config.physics_dt_s)
-    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-    return model
+    return world_model(world, "cpu")
 
 
 def _has_joints(body: mujoco.MjsBody) -> bool:

@@ -1,8 +1,7 @@
 """Everything fixed about a task instance, loaded once: scene, tracks, platform, sensor, config.
 
-Both backends build their environments from a `TaskWorld`; they add only their own physics model
-(`mjquad.quad.model.build_model(world.scene.xml_path, world.platform, backend=..., camera=
-world.camera, timestep_s=world.config.physics_dt_s)`).
+Both backends build their environments from a `TaskWorld`; they add only their own physics model,
+`world_model(world, "cpu" | "mjx")`.
 """
 
 from __future__ import annotations
@@ -10,10 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
+import mujoco
 import numpy as np
 
 from mjquad.quad.depth import ray_directions_body
-from mjquad.quad.model import DepthCameraConfig
+from mjquad.quad.model import DepthCameraConfig, build_model
 from mjquad.quad.params import Platform, load_platform
 from mjquad.scene import Scene, load_scene
 from mjquad.task.checkpoints import drag_range
@@ -87,3 +87,16 @@ def load_task_world(track_names: Sequence[str], config: TaskConfig | None = None
         drag_low=drag_low,
         drag_high=drag_high,
     )
+
+
+def world_model(world: TaskWorld, backend: str) -> mujoco.MjModel:
+    """The world's scene with the quadrotor for backend "cpu" (plugin) or "mjx" (plain motors).
+
+    Sensors are off (the camera rangefinder would cast its rays at every substep; the backends
+    cast the depth rays once per control step) and so are contacts (collisions come from the SDF).
+    """
+    model = build_model(world.scene.xml_path, world.platform, backend=backend, camera=world.camera,
+                        timestep_s=world.config.physics_dt_s)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    return model
