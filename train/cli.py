@@ -7,6 +7,14 @@ eval/step_<N>/ (an evaluation flight every --eval-every steps and one at the end
 trajectory.png; see mjquad_train.periodic_eval). `--resume RUN_DIR` continues a run from its
 newest checkpoint.
 
+The environment: --env picks the ID, --tracks the tracks of its scene (default: the ID's own) and
+--env-set overrides task config fields (mjquad.task.config.TaskConfig), e.g. the minimum-time RL
+baseline on one track:
+  mjquad train --env MjQuad-Forest-v0 --tracks forest_1 --env-set observation=privileged
+JAX only: `--set num_runs=R` trains R independent runs side by side in one program, run r on the
+r-th of --tracks (one policy per track, policies/<track>.npz in the run folder):
+  mjquad train --env MjQuad-Racing-v0 --tracks racing_0 racing_1 racing_2 racing_3 --set num_runs=4
+
 Multi-GPU / multi-host (JAX): `--data-parallel` puts one shard on each device. Across hosts, start
 the same command on every host with --distributed and the coordinator's address in the standard
 JAX variables, e.g.:
@@ -27,6 +35,8 @@ import yaml
 from mjquad_train.envs import TOY_ENV_ID
 
 TRAINERS = ("jax", "sb3")
+# Per-run scalars logged for each run of a population (--set num_runs=R), as "<track>/<name>".
+POPULATION_SCALARS = ("episode/return", "episode/success", "episode/waypoints_passed")
 # Env steps between evaluation flights: about a dozen per run of each trainer's usual budget.
 EVAL_EVERY_DEFAULT = {"jax": 50_000_000, "sb3": 5_000_000}
 
@@ -40,6 +50,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trainer", choices=TRAINERS, default="jax",
                         help="jax: JAX PPO on the functional MJX env; sb3: Stable-Baselines3 PPO on a CPU VecEnv (default: jax)")
     parser.add_argument("--env", default=TOY_ENV_ID, help=f"environment ID (default: {TOY_ENV_ID}, the smoke-test task)")
+    parser.add_argument("--tracks", nargs="+", metavar="TRACK",
+                        help="tracks of the env's scene to train on (names or .yaml paths; default: the ID's own); "
+                             "with --set num_runs=R, run r trains on the r-th")
+    parser.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE", dest="env_overrides",
+                        help="override one task config field of the env (YAML value syntax, e.g. "
+                             "--env-set observation=privileged); repeatable")
     parser.add_argument("--config", type=Path, metavar="YAML", help="YAML mapping of trainer config fields to values")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
                         help="override one config field (YAML value syntax, e.g. --set num_envs=4096 "
@@ -122,6 +138,30 @@ def resolve_config(trainer: str, config_file: Path | None, overrides, seed=None,
     return cls(**values)
 
 
+def _as_tuples(value):
+    """YAML lists as tuples, nested (task config fields such as speed_limit_schedule are tuples)."""
+    if isinstance(value, (list, tuple)):
+        return tuple(_as_tuples(item) for item in value)
+    return value
+
+
+def resolve_env_kwargs(tracks, env_overrides, base: dict | None = None) -> dict:
+    """Keyword arguments of the env constructors: {"tracks": [...]} and task config overrides."""
+    kwargs = dict(base or {})
+    if tracks:
+        kwargs["tracks"] = [str(track) for track in tracks]
+    for item in env_overrides:
+        key, separator, text = item.partition("=")
+        if not separator or not key.strip():
+            raise ConfigError(f"--env-set {item!r}: expected KEY=VALUE")
+        kwargs[key.strip()] = yaml.safe_load(text)
+    return kwargs
+
+
+def _env_constructor_kwargs(env_kwargs: dict) -> dict:
+    return {key: _as_tuples(value) if key != "tracks" else list(value) for key, value in env_kwargs.items()}
+
+
 def _config_dict(config) -> dict:
     return {key: list(value) if isinstance(value, tuple) else value for key, value in dataclasses.asdict(config).items()}
 
@@ -153,7 +193,8 @@ def _new_run_dir(args, config) -> Path:
 
 
 def _write_resolved(run_dir: Path, args, config) -> None:
-    resolved = {"trainer": args.trainer, "env": args.env, "config": _config_dict(config), "command": sys.argv}
+    resolved = {"trainer": args.trainer, "env": args.env, "env_kwargs": args.env_kwargs,
+                "config": _config_dict(config), "command": sys.argv}
     (run_dir / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
 
 
@@ -161,7 +202,9 @@ def _evaluator(args, run_dir: Path, logger, final_steps: int, start_steps: int, 
     from mjquad_train.periodic_eval import PeriodicEvaluator
 
     every = EVAL_EVERY_DEFAULT[args.trainer] if args.eval_every is None else args.eval_every
-    return PeriodicEvaluator(run_dir, args.env, every if enabled else 0, final_steps, logger, start_steps)
+    tracks = args.env_kwargs.get("tracks")
+    return PeriodicEvaluator(run_dir, args.env, every if enabled else 0, final_steps, logger, start_steps,
+                             track=tracks[0] if tracks else None)
 
 
 def run(args) -> int:
@@ -171,13 +214,18 @@ def run(args) -> int:
             saved = yaml.safe_load((args.resume / "config.yaml").read_text())
             args.trainer, args.env = saved["trainer"], saved["env"]
             config = resolve_config(args.trainer, args.config, args.overrides, args.seed, args.total_steps, saved["config"])
+            args.env_kwargs = resolve_env_kwargs(args.tracks, args.env_overrides, saved.get("env_kwargs"))
             run_dir = args.resume
         else:
             config = resolve_config(args.trainer, args.config, args.overrides, args.seed, args.total_steps)
+            args.env_kwargs = resolve_env_kwargs(args.tracks, args.env_overrides)
             run_dir = None
         if args.show_config:
-            print(yaml.safe_dump({"trainer": args.trainer, "env": args.env, "config": _config_dict(config)}, sort_keys=False))
+            print(yaml.safe_dump({"trainer": args.trainer, "env": args.env, "env_kwargs": args.env_kwargs,
+                                  "config": _config_dict(config)}, sort_keys=False))
             return 0
+        if args.env_kwargs and args.env == TOY_ENV_ID:
+            raise ConfigError(f"--tracks/--env-set: {TOY_ENV_ID} takes no env options")
         if run_dir is None:
             run_dir = _new_run_dir(args, config)
         if args.trainer == "jax":
@@ -202,8 +250,9 @@ def _run_jax(args, config, run_dir: Path) -> int:
     if args.data_parallel:
         devices = jax.devices()
         config = dataclasses.replace(config, num_shards=len(devices))
-    env = make_functional_env(args.env)
+    env = make_functional_env(args.env, **_env_constructor_kwargs(args.env_kwargs))
     trainer = make_train(config, env, devices)
+    population = config.num_runs > 1
     is_writer = jax.process_index() == 0
     checkpoints = CheckpointFolder(run_dir / "checkpoints")
     meta = {"trainer": "jax_ppo", "env_id": args.env, "obs_size": trainer.obs_size, "action_size": trainer.action_size}
@@ -223,21 +272,29 @@ def _run_jax(args, config, run_dir: Path) -> int:
     logger = RunLogger(run_dir, tensorboard=not args.no_tensorboard) if is_writer else None
     final_steps = config.num_updates * config.steps_per_update
     bar = _progress_bar(args, final_steps, trainer.env_steps(state)) if is_writer else None
-    evaluator = _evaluator(args, run_dir, logger, final_steps, trainer.env_steps(state), enabled=is_writer)
+    # One run's flights are the periodic evaluation; a population's policies are evaluated after training.
+    evaluator = _evaluator(args, run_dir, logger, final_steps, trainer.env_steps(state),
+                           enabled=is_writer and not population)
     env_config, platform_params = env_descriptions(env)
     clock = {"time": time.perf_counter(), "steps": trainer.env_steps(state), "checkpoint_steps": trainer.env_steps(state)}
 
     def save_checkpoint(state):
         if is_writer:
             host = trainer.shard0(state)
-            checkpoints.save(int(host["update_step"]), host, config_dict, {**meta, "env_steps": trainer.env_steps(state)})
+            update_step = trainer.env_steps(state) // config.steps_per_update
+            checkpoints.save(update_step, host, config_dict, {**meta, "env_steps": trainer.env_steps(state)})
 
     def on_chunk(state, log):
         latest_state["state"] = state
         env_steps = trainer.env_steps(state)
         now = time.perf_counter()
         scalars = chunk_scalars(log)
-        scalars["steps_per_s"] = (env_steps - clock["steps"]) / max(now - clock["time"], 1e-9)
+        if population:  # the aggregate above, and each run's own episodes
+            for run, name in enumerate(variant_names):
+                run_scalars = chunk_scalars({key: value[run] for key, value in log.items()})
+                scalars.update({f"{name}/{key}": run_scalars[key] for key in POPULATION_SCALARS if key in run_scalars})
+        # steps/s counts the environments of all runs: the device's throughput
+        scalars["steps_per_s"] = config.num_runs * (env_steps - clock["steps"]) / max(now - clock["time"], 1e-9)
         clock.update(time=now, steps=env_steps)
         if logger is not None:
             logger.write(env_steps, scalars)
@@ -249,6 +306,7 @@ def _run_jax(args, config, run_dir: Path) -> int:
         if args.max_wall_s is not None and now - started > args.max_wall_s:
             raise _WallBudgetSpent
 
+    variant_names = tuple(getattr(env, "variant_names", ()))[: config.num_runs]
     latest_state = {"state": state}
     started = time.perf_counter()
     try:
@@ -262,9 +320,16 @@ def _run_jax(args, config, run_dir: Path) -> int:
     if is_writer:
         metadata = {"env_id": args.env, "env_steps": trainer.env_steps(state), "wall_s": wall_s,
                     "device": str(jax.devices()[0].device_kind), "command": " ".join(sys.argv)}
-        policy = trainer.export_policy(state, env_config, platform_params, metadata)
-        policy.save(run_dir / "policy.npz")
-        evaluator.finish(trainer.env_steps(state), policy)
+        if population:
+            (run_dir / "policies").mkdir(exist_ok=True)
+            for run, name in enumerate(variant_names):
+                run_metadata = {**metadata, "track": name, "run": run, "num_runs": config.num_runs}
+                trainer.export_policy(state, env_config, platform_params, run_metadata, run=run).save(
+                    run_dir / "policies" / f"{Path(name).stem}.npz")
+        else:
+            policy = trainer.export_policy(state, env_config, platform_params, metadata)
+            policy.save(run_dir / "policy.npz")
+            evaluator.finish(trainer.env_steps(state), policy)
         logger.close()
         if bar is not None:
             bar.close()
@@ -279,7 +344,7 @@ def _run_sb3(args, config, run_dir: Path) -> int:
         export_sb3_policy, load_sb3_checkpoint, make_sb3_ppo, save_sb3_checkpoint, train_sb3, wrap_env,
     )
 
-    venv = make_vec_env(args.env, config.n_envs, config.seed)
+    venv = make_vec_env(args.env, config.n_envs, config.seed, **_env_constructor_kwargs(args.env_kwargs))
     checkpoint_dir = run_dir / "checkpoints"
     if args.resume is not None and (checkpoint_dir / "sb3_model.zip").exists():
         model = load_sb3_checkpoint(checkpoint_dir, venv, config)

@@ -23,17 +23,19 @@ def _backend(module_name: str, env_id: str):
         raise UnknownEnvError(f"env '{env_id}': backend {module_name} is not available ({error})") from None
 
 
-def make_functional_env(env_id: str):
-    """A single functional env (reset(rng), step(state, action)) for JAX PPO."""
+def make_functional_env(env_id: str, **env_kwargs):
+    """A single functional env (reset(rng), step(state, action)) for JAX PPO; env_kwargs go to
+    mjquad.backends.mjx.make_env (tracks=[...], task config overrides)."""
     if env_id == TOY_ENV_ID:
         from mjquad_train.toy_env import PointReachJax
 
         return PointReachJax()
-    return _backend("mjquad.backends.mjx", env_id).make_env(env_id)
+    return _backend("mjquad.backends.mjx", env_id).make_env(env_id, **env_kwargs)
 
 
-def make_vec_env(env_id: str, n_envs: int, seed: int):
-    """An SB3 VecEnv of n_envs copies for SB3 PPO."""
+def make_vec_env(env_id: str, n_envs: int, seed: int, **env_kwargs):
+    """An SB3 VecEnv of n_envs copies for SB3 PPO; env_kwargs go to the ID's vector entry point
+    (tracks=[...], task config overrides)."""
     if env_id == TOY_ENV_ID:
         from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -46,7 +48,8 @@ def make_vec_env(env_id: str, n_envs: int, seed: int):
 
     from mjquad.backends.sb3_vec import SB3VecEnvAdapter
 
-    vector_env = gymnasium.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point")
+    vector_env = gymnasium.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
+                                    **env_kwargs)
     venv = SB3VecEnvAdapter(vector_env)
     venv.seed(seed)
     return venv

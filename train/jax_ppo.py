@@ -12,6 +12,13 @@ for one shard and all-reduces through the named axis "data" (gradients, normaliz
 statistics, logged metrics). It runs either as `vmap(axis_name="data")` on one device (S shards
 emulated) or under `shard_map` over a mesh of S devices (one shard each, any number of hosts after
 `jax.distributed.initialize()`); both give the same numbers for the same seed and global batch.
+
+Independent runs: with num_runs R > 1 every leaf carries a run axis after the shard axis, (S, R, ...),
+and the per-shard functions are vmapped over it without any collective: R separate PPO runs (own
+parameters, optimizer, normalizer and environments) share one compiled program and the device.
+Run r's environments are reset with `env.reset(rng, variant=r)` (for MjxQuadEnv: they fly track r
+of the bank), so e.g. one minimum-time policy per track of a scene trains in one program. Step
+counts (num_envs, total_timesteps) are those of one run.
 """
 
 from __future__ import annotations
@@ -88,6 +95,9 @@ class PPOConfig:
     """standardize advantages per minibatch"""
     num_shards: int = 1
     """data-parallel shards; with devices, one per device"""
+    num_runs: int = 1
+    """independent runs trained side by side in one program, run r on env variant r (see the module
+    docs); num_envs and total_timesteps are per run"""
     updates_per_chunk: int = 10
     """updates per jitted call; logging and checkpoints happen between calls"""
     seed: int = 0
@@ -106,6 +116,7 @@ class PPOConfig:
             ),
             ("total_timesteps", self.total_timesteps >= self.num_envs * self.num_steps, "is less than one update"),
             ("activation", self.activation in ("relu", "tanh"), "must be relu or tanh"),
+            ("num_runs", self.num_runs >= 1, "must be at least 1"),
         )
         for name, ok, message in checks:
             if not ok:
@@ -188,6 +199,12 @@ class JaxPPO:
             optax.clip_by_global_norm(config.max_grad_norm),
             optax.adam(self.learning_rate, eps=1e-5),
         )
+        self.num_runs = config.num_runs
+        if self.num_runs > 1 and self.num_runs > getattr(env, "num_variants", 0):
+            raise ValueError(
+                f"PPOConfig field 'num_runs' = {self.num_runs} needs an env with at least that many variants "
+                f"(this env has {getattr(env, 'num_variants', 0)})"
+            )
         self.mesh = None
         if devices is not None:
             devices = list(devices)
@@ -196,10 +213,14 @@ class JaxPPO:
                     f"PPOConfig field 'num_shards' = {config.num_shards} must equal the number of devices ({len(devices)})"
                 )
             self.mesh = Mesh(np.array(devices), (AXIS,))
-        self._init = self._parallel(self._init_shard)
+        self._init = self._parallel(self._over_runs(self._init_shard))
         self._chunks = {}
 
-    # ----- running a per-shard function on all shards -----
+    # ----- running a per-shard function on all shards (and all runs) -----
+    def _over_runs(self, shard_fn: Callable):
+        """The per-shard function of one run, vmapped over the run axis when there are several."""
+        return shard_fn if self.num_runs == 1 else jax.vmap(shard_fn)
+
     def _parallel(self, shard_fn: Callable):
         """jit(fn) over the leading shard axis of every argument and result."""
         if self.mesh is None:
@@ -225,7 +246,7 @@ class JaxPPO:
             return obs
         return normalize_obs(obs, stats.mean, stats.var, self.config.obs_epsilon, self.config.obs_clip, jnp)
 
-    def _init_shard(self, rng):
+    def _init_shard(self, rng, variant):
         shard = jax.lax.axis_index(AXIS)
         params_key, _ = jax.random.split(rng)  # the same on every shard
         env_key = jax.random.fold_in(rng, shard + 1)
@@ -234,7 +255,11 @@ class JaxPPO:
             params_key, self.obs_size, self.action_size, cfg.policy_hidden, cfg.value_hidden, cfg.init_log_std
         )
         env_key, reset_key = jax.random.split(env_key)
-        env_state = jax.vmap(self.env.reset)(jax.random.split(reset_key, self.envs_per_shard))
+        reset_keys = jax.random.split(reset_key, self.envs_per_shard)
+        if self.num_runs == 1:
+            env_state = jax.vmap(self.env.reset)(reset_keys)
+        else:
+            env_state = jax.vmap(lambda key: self.env.reset(key, variant=variant))(reset_keys)
         zeros = jnp.zeros(self.envs_per_shard)
         episodes = EpisodeTracker(
             zeros, zeros, {name: zeros for name in env_state.metrics if _is_reward_term(name)}
@@ -400,16 +425,25 @@ class JaxPPO:
             def chunk_shard(state):
                 return jax.lax.scan(self._update_shard, state, None, length=num_updates)
 
-            self._chunks[num_updates] = self._parallel(chunk_shard)
+            self._chunks[num_updates] = self._parallel(self._over_runs(chunk_shard))
         return self._chunks[num_updates]
 
     # ----- host-side API -----
     def init(self, rng, restored: dict | None = None) -> TrainState:
         """Fresh train state from a PRNG key (2,) uint32, or one continuing `restored`
-        ({"params", "opt_state", "obs_stats", "update_step", "rng"} of one shard, e.g. a checkpoint)."""
+        ({"params", "opt_state", "obs_stats", "update_step", "rng"} of one shard, e.g. a checkpoint;
+        with several runs every leaf has the run axis first)."""
+        runs = jnp.arange(self.num_runs)
         if restored is not None:
-            rng = jax.random.fold_in(jnp.asarray(restored["rng"]), int(restored["update_step"]))
-        state = self._init(self._broadcast(rng))
+            steps = jnp.asarray(restored["update_step"], jnp.uint32)
+            if self.num_runs == 1:
+                rng = jax.random.fold_in(jnp.asarray(restored["rng"]), steps)
+            else:
+                rng = jax.vmap(jax.random.fold_in)(jnp.asarray(restored["rng"]), steps)
+        elif self.num_runs > 1:
+            rng = jax.vmap(lambda run: jax.random.fold_in(rng, run))(runs)  # (R, 2)
+        variants = runs[0] if self.num_runs == 1 else runs
+        state = self._init(self._broadcast(rng), self._broadcast(variants))
         if restored is None:
             return state
         carried = {name: restored[name] for name in ("params", "opt_state", "obs_stats")}
@@ -452,14 +486,21 @@ class JaxPPO:
                 "rng": jax.random.PRNGKey(0),
             }
 
-        return jax.eval_shape(build)
+        template = jax.eval_shape(build)
+        if self.num_runs == 1:
+            return template
+        return jax.tree.map(lambda leaf: jax.ShapeDtypeStruct((self.num_runs, *leaf.shape), leaf.dtype), template)
 
     def env_steps(self, state: TrainState) -> int:
-        return int(first_shard(state.update_step)) * self.config.steps_per_update
+        """Env steps done by one run (all runs advance together)."""
+        return int(np.ravel(first_shard(state.update_step))[0]) * self.config.steps_per_update
 
-    def export_policy(self, state: TrainState, env_config=None, platform_params=None, metadata=None) -> Policy:
-        """The NumPy policy of the current parameters and normalizer."""
+    def export_policy(self, state: TrainState, env_config=None, platform_params=None, metadata=None,
+                      run: int = 0) -> Policy:
+        """The NumPy policy of the current parameters and normalizer (of run `run` when there are several)."""
         host = self.shard0(state)
+        if self.num_runs > 1:
+            host = jax.tree.map(lambda leaf: leaf[run], host)
         return policy_from_params(host["params"], host["obs_stats"], self.config, env_config, platform_params, metadata)
 
     def __call__(self, rng, on_chunk: Callable | None = None, state: TrainState | None = None):
@@ -467,7 +508,7 @@ class JaxPPO:
         between jitted chunks. Returns the final state."""
         if state is None:
             state = self.init(rng)
-        remaining = self.config.num_updates - int(first_shard(state.update_step))
+        remaining = self.config.num_updates - self.env_steps(state) // self.config.steps_per_update
         while remaining > 0:
             num_updates = min(self.config.updates_per_chunk, remaining)
             state, log = self.run_chunk(state, num_updates)

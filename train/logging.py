@@ -26,7 +26,7 @@ def chunk_scalars(log: dict) -> dict:
         elif name.startswith("episode/"):
             scalars[name] = float(np.sum(values)) / count if count > 0 else float("nan")
         elif name == "learning_rate":
-            scalars[name] = float(np.asarray(values)[-1])
+            scalars[name] = float(np.ravel(values)[-1])  # (K,), or (R, K) with R runs: the same rate
         else:
             scalars[name] = float(np.mean(values))
     return scalars

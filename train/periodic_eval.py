@@ -181,18 +181,19 @@ class PeriodicEvaluator:
     every_steps: env steps between flights (0 disables them, the final one too); final_steps: the
     run's last env step (the flight there is `finish`'s, made with the final policy);
     start_steps: env steps already done (a resumed run keeps its schedule); logger: the run's
-    RunLogger (None: scalars are only returned); background: fly on a worker thread.
+    RunLogger (None: scalars are only returned); track: the track to fly (default: the env ID's,
+    see evaluation_track); background: fly on a worker thread.
     """
 
     def __init__(self, run_dir, env_id: str, every_steps: int, final_steps: int, logger=None,
-                 start_steps: int = 0, seed: int = 0, background: bool = True):
+                 start_steps: int = 0, seed: int = 0, background: bool = True, track: str | None = None):
         if every_steps < 0:
             raise ValueError(f"--eval-every: expected >= 0 env steps, got {every_steps}")
         self.eval_dir = Path(run_dir) / "eval"
         self.every_steps = int(every_steps)
         self.final_steps = int(final_steps)
         self.logger = logger
-        self.track = evaluation_track(env_id) if self.every_steps > 0 else None
+        self.track = (track or evaluation_track(env_id)) if self.every_steps > 0 else None
         if self.every_steps > 0 and self.track is None:
             print(f"mjquad train: note: no evaluation flights for '{env_id}' (it has no track to fly)",
                   file=sys.stderr)

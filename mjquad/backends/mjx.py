@@ -182,6 +182,16 @@ class MjxQuadEnv:
         return self.world.track_names
 
     @property
+    def num_variants(self) -> int:
+        """Variants `reset(..., variant=v)` can pin an environment to: one per track of the bank
+        (trainers of several independent runs give run v the variant v)."""
+        return len(self.world.track_names)
+
+    @property
+    def variant_names(self) -> tuple:
+        return self.world.track_names
+
+    @property
     def platform_params(self) -> dict:
         """The platform parameters as a plain dict (stored with trained policies)."""
         return dataclasses.asdict(self.platform)
@@ -290,8 +300,8 @@ class MjxQuadEnv:
 
     # ----- episodes -----
     def _start_episode(self, rng, checkpoints: CheckpointStore, checkpoint_depths_m,
-                       train_progress):
-        """Draw an episode start; returns (physics data, rotor speeds (4,), drag (3,), TaskState,
+                       train_progress, track_mask):
+        """Draw an episode start on one of the tracks of track_mask (T,) bool; returns (physics data, rotor speeds (4,), drag (3,), TaskState,
         observation (obs_size,), from_checkpoint ()). Casts no ray: the start's depth is looked
         up (mjx_start_depths)."""
         track_key, flag_key, checkpoint_key, drag_key = jax.random.split(rng, 4)
@@ -303,7 +313,7 @@ class MjxQuadEnv:
         )
         world = self.world
         start = sample_episode_starts(self._context.bank, checkpoints, uniforms,
-                                      self._enabled_tracks, self.config.reset_probability,
+                                      track_mask, self.config.reset_probability,
                                       world.hover_rotor_speed_radps, self._drag_low,
                                       self._drag_high, xp=jnp)
         checkpoint = start_checkpoint_index(self._context.bank, start.track_id,
@@ -322,19 +332,25 @@ class MjxQuadEnv:
         """Training progress the speed limit starts from (1 in evaluation: the final v_max)."""
         return 1.0 if self.config.eval_mode else float(self.config.training_progress)
 
-    def reset(self, rng, train_progress=None) -> MjxState:
+    def reset(self, rng, train_progress=None, variant=None) -> MjxState:
         """A new environment with its checkpoint store in the initial hover states.
 
         train_progress: () fraction of training done, which sets v_max of the first episode
         (default: the config's training_progress, 1 in evaluation); it stays in
         info["train_progress"] for the episodes that auto-reset later, and trainers overwrite it.
+        variant: () int, a track index of the bank that this environment then flies in every
+        episode (info["track_mask"]); default: each episode samples the enabled tracks.
         """
         rng, start_key = jax.random.split(rng)
         if train_progress is None:
             train_progress = self.initial_training_progress()
         progress = jnp.asarray(train_progress, dtype=jnp.float32)
+        if variant is None:
+            track_mask = self._enabled_tracks
+        else:
+            track_mask = jnp.arange(self.num_variants) == variant
         data, rotor_speeds, drag, task, obs, from_checkpoint = self._start_episode(
-            start_key, self._initial_store, self._initial_checkpoint_depths, progress)
+            start_key, self._initial_store, self._initial_checkpoint_depths, progress, track_mask)
         zero = jnp.zeros((), jnp.float32)
         metrics = {f"reward/{name}": zero for name in REWARD_TERMS}
         metrics.update({name: zero for name in TERMINATION_METRICS + STEP_METRICS + DEPTH_METRICS})
@@ -346,6 +362,7 @@ class MjxQuadEnv:
             "from_checkpoint": from_checkpoint.astype(jnp.float32),
             "track_id": task.track_id[0],
             "speed_limit_mps": task.speed_limit_mps[0].astype(jnp.float32),
+            "track_mask": track_mask,
         }
         state = MjxState(obs=obs, reward=zero, terminated=zero, truncated=zero, metrics=metrics,
                          info=info, physics=data, rotor_speeds_radps=rotor_speeds,
@@ -382,7 +399,8 @@ class MjxQuadEnv:
 
         progress = state.info["train_progress"]
         new_data, new_rotor, new_drag, new_task, new_obs, new_from_checkpoint = (
-            self._start_episode(reset_key, result.checkpoints, checkpoint_depths, progress))
+            self._start_episode(reset_key, result.checkpoints, checkpoint_depths, progress,
+                                state.info["track_mask"]))
 
         def pick(new, old):
             return jax.tree.map(lambda a, b: jnp.where(done, a, b), new, old)

@@ -1,0 +1,118 @@
+"""Independent runs in one program (PPOConfig.num_runs): each run is exactly a lone run on its env
+variant, and on MJX each run's environments fly their own track."""
+
+import jax
+import numpy as np
+import pytest
+import yaml
+
+from mjquad_train.jax_ppo import PPOConfig, make_train
+from mjquad_train.toy_env import PointReachJax
+
+
+class MirroredPointReach:
+    """PointReach with two variants: variant 1 flips the sign of the action."""
+
+    observation_size = PointReachJax.observation_size
+    action_size = PointReachJax.action_size
+    num_variants = 2
+
+    def __init__(self):
+        self.base = PointReachJax()
+
+    def reset(self, rng, variant=0):
+        state = self.base.reset(rng)
+        return state._replace(info={**state.info, "action_sign": 1.0 - 2.0 * jax.numpy.asarray(variant, "float32")})
+
+    def step(self, state, action):
+        return self.base.step(state, action * state.info["action_sign"])  # info (and the sign) carries over
+
+
+class PinnedVariant:
+    """One variant of an env, as a lone run sees it."""
+
+    def __init__(self, env, variant):
+        self.env, self.variant = env, variant
+        self.observation_size, self.action_size = env.observation_size, env.action_size
+
+    def reset(self, rng):
+        return self.env.reset(rng, variant=self.variant)
+
+    def step(self, state, action):
+        return self.env.step(state, action)
+
+
+SMALL = dict(total_timesteps=16 * 8 * 3, num_envs=16, num_steps=8, num_minibatches=2, update_epochs=2,
+             updates_per_chunk=3, policy_hidden=(16, 16), value_hidden=(16, 16), seed=3)
+
+
+def flat_params(train, state, run=None):
+    policy = train.export_policy(state, run=run or 0)
+    return np.concatenate([np.ravel(array) for layer in policy.layers for array in layer])
+
+
+def test_each_run_of_a_population_equals_a_lone_run_on_its_variant():
+    env = MirroredPointReach()
+    population = make_train(PPOConfig(num_runs=2, **SMALL), env)
+    state = population(jax.random.PRNGKey(SMALL["seed"]))
+    assert population.env_steps(state) == SMALL["total_timesteps"]
+    for run in range(2):
+        lone = make_train(PPOConfig(**SMALL), PinnedVariant(env, run))
+        lone_state = lone(jax.random.fold_in(jax.random.PRNGKey(SMALL["seed"]), run))
+        np.testing.assert_allclose(flat_params(population, state, run), flat_params(lone, lone_state), atol=1e-5)
+    # The two runs learned different things (their actions act in opposite directions).
+    assert np.abs(flat_params(population, state, 0) - flat_params(population, state, 1)).max() > 1e-3
+
+
+def test_population_needs_enough_variants():
+    with pytest.raises(ValueError, match="num_runs"):
+        make_train(PPOConfig(num_runs=2, **SMALL), PointReachJax())
+
+
+def test_population_checkpoint_restores_every_run():
+    env = MirroredPointReach()
+    train = make_train(PPOConfig(num_runs=2, **SMALL), env)
+    state = train.init(jax.random.PRNGKey(0))
+    state, _ = train.run_chunk(state, 1)
+    host = train.shard0(state)
+    template = train.checkpoint_template()
+    assert jax.tree.map(np.shape, host) == jax.tree.map(lambda leaf: leaf.shape, template)
+    restored = train.init(None, restored=host)
+    for run in range(2):
+        np.testing.assert_array_equal(flat_params(train, restored, run), flat_params(train, state, run))
+    assert train.env_steps(restored) == train.env_steps(state)
+
+
+def test_cli_population_on_mjx_writes_one_policy_per_track(tmp_path):
+    from mjquad.policy import Policy
+    from mjquad.task.observation import observation_size
+    from mjquad_train.cli import main
+
+    status = main(["--trainer", "jax", "--env", "MjQuad-Forest-v0", "--tracks", "forest_0", "forest_1",
+                   "--env-set", "observation=privileged", "--set", "num_runs=2", "--set", "num_envs=8",
+                   "--set", "num_steps=4", "--set", "num_minibatches=2", "--set", "update_epochs=1",
+                   "--set", "policy_hidden=[8,8]", "--set", "value_hidden=[8,8]", "--set", "updates_per_chunk=1",
+                   "--total-steps", "32", "--eval-every", "0", "--no-tensorboard", "--no-progress",
+                   "--runs-dir", str(tmp_path)])
+    assert status == 0
+    (run_dir,) = tmp_path.iterdir()
+    resolved = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert resolved["env_kwargs"] == {"tracks": ["forest_0", "forest_1"], "observation": "privileged"}
+    header = (run_dir / "progress.csv").read_text().splitlines()[0].split(",")
+    assert "forest_1/episode/success" in header
+    for run, track in enumerate(("forest_0", "forest_1")):
+        policy = Policy.load(run_dir / "policies" / f"{track}.npz")
+        assert policy.metadata["track"] == track and policy.metadata["run"] == run
+        assert policy.env_config["observation"] == "privileged"
+        assert policy.layers[0][0].shape[0] == observation_size("privileged")
+
+
+def test_mjx_reset_variant_pins_the_track():
+    from mjquad.backends.mjx import make_env
+
+    env = make_env("MjQuad-Forest-v0", tracks=["forest_0", "forest_1", "forest_2"], observation="no_depth")
+    states = jax.vmap(lambda key: env.reset(key, variant=2))(jax.random.split(jax.random.PRNGKey(0), 16))
+    assert np.all(np.asarray(states.info["track_id"]) == 2)
+    np.testing.assert_array_equal(np.asarray(states.info["track_mask"])[0], [False, False, True])
+    default = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 64))
+    assert len(np.unique(np.asarray(default.info["track_id"]))) > 1  # unpinned resets sample the tracks
