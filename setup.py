@@ -4,8 +4,8 @@
    as a shared library against the headers and libmujoco that the mujoco-core wheel ships, and is
    loaded at run time with mujoco.mj_loadPluginLibrary (it is not a Python extension module, it
    only borrows setuptools' compiler driver). The CPU backend's helpers (static ray casting and a
-   zero clock for MuJoCo's timers, mjquad/backends/*.c) and the compiled trilinear SDF lookup
-   (mjquad/sdf/trilinear.c) are built the same way and loaded with ctypes.
+   zero clock for MuJoCo's timers, mjquad/backends/*.c) and the compiled SDF lookups (trilinear
+   values and lines of sight, mjquad/sdf/*.c) are built the same way and loaded with ctypes.
 2. models/, tracks/ and policies/ live at the top of the repository (the design fixes that layout);
    a wheel carries copies of them under mjquad/_data/ so an installed package finds them too.
 3. train/ is installed as the leaf package mjquad_train, so `mjquad train` works from a wheel.
@@ -65,11 +65,12 @@ cpu_backend = Extension(
     extra_link_args=["-Wl,-rpath,$ORIGIN/../../mujoco", "-pthread"],
     libraries=["m"],
 )
-# No FMA contraction: the lookup must round exactly as the NumPy expression it replaces.
+# No FMA contraction: the lookups must round exactly as the NumPy expressions they replace.
 sdf_lookup = Extension(
     "mjquad.sdf.libmjquad_sdf",
-    sources=["mjquad/sdf/trilinear.c"],
+    sources=["mjquad/sdf/trilinear.c", "mjquad/sdf/line_of_sight.c"],
     extra_compile_args=["-O2", "-std=c11", "-Wall", "-Wextra", "-ffp-contract=off"],
+    extra_link_args=["-pthread"],  # the line-of-sight search splits environments over threads
     libraries=["m"],
 )
 

@@ -9,7 +9,8 @@ wall time x threads busy), and the load average before and after.
 One batched control step is also split into its parts (medians over many steps, us per env):
 physics (the RK4 substeps with the CTBR plugin, on the mujoco.batch threads), rays (144 per env,
 the static ray caster on as many threads), task (the NumPy task math: observation, reward,
-termination, checkpoints; one thread) and env (the rest of VectorEnv.step: action checks, CTBR
+termination, checkpoints, on one thread; the compiled line-of-sight walk to the visible path
+point on as many threads as the physics) and env (the rest of VectorEnv.step: action checks, CTBR
 scaling, state reads, infos, and the autoresets, whose first-observation task math runs once per
 step that ends an episode; their rays count as rays).
 

@@ -115,6 +115,7 @@ class _SinglePhysics:
     """One simulation on an MjData: mj_step for the substeps, the static ray caster for depth."""
 
     num_envs = 1
+    nthread = 1
 
     def __init__(self, model: mujoco.MjModel, substeps: int, max_range_m: float):
         self.model = model
@@ -169,6 +170,7 @@ class _BatchPhysics:
         self.model = model
         self.num_envs = num_envs
         self.batch = mujoco.batch.Batch(model, num_envs, nthread=nthread)
+        self.nthread = self.batch.nthread
         self.index = quad_index(model)
         self.rays = StaticRayCaster(scene_model, quad_index(scene_model).body_id, max_range_m,
                                     nthread=self.batch.nthread)
@@ -233,6 +235,7 @@ class CpuTaskRunner:
         self.config: TaskConfig = world.config
         self.physics = physics
         self.num_envs = physics.num_envs
+        self.nthread = physics.nthread  # for the task's compiled lookups
         self.rngs = [np.random.default_rng(seed) for seed in seeds]
         self.checkpoints = initial_checkpoint_store(world.bank, self.num_envs,
                                                     world.hover_rotor_speed_radps)
@@ -273,7 +276,7 @@ class CpuTaskRunner:
                                      start.body_rates_radps, start.rotor_speeds_radps)
         depths = self._depths(start_physics, None if self.num_envs == 1 else ids)
         state, observation = begin_episodes(self.config, world.context, start, depths,
-                                            self.speed_limit_mps)
+                                            self.speed_limit_mps, nthread=self.nthread)
         if self.state is None:
             self.state = type(state)(*(np.array(field) for field in state))  # covers every env
         else:
@@ -290,8 +293,10 @@ class CpuTaskRunner:
         physics = self.physics.read()
         depths = self._depths(physics)
         store_uniform = np.array([rng.random() for rng in self.rngs])
+        # The runner keeps only the returned store, so its rows are written in place.
         result = task_step(self.config, self.world.context, self.state, physics, depths,
-                           self.checkpoints, store_uniform, xp=np, physics_ok=ok)
+                           self.checkpoints, store_uniform, xp=np, physics_ok=ok,
+                           nthread=self.nthread, checkpoints_in_place=True)
         self.state = result.state
         self.checkpoints = result.checkpoints
         self.physics_state = physics

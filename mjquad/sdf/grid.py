@@ -8,7 +8,9 @@ border, so it reads the border value (the world beyond the grid is treated like 
 The query functions are written once for NumPy and JAX (`xp=numpy` or `xp=jax.numpy`): they use
 only indexing and elementwise operations, accept any leading batch dimensions, and are jittable
 and vmappable. With NumPy, `sdf_value` on a float32 grid and float64 points runs the same
-arithmetic compiled (trilinear.c, bit-identical results, ~5x faster) when the package is built.
+arithmetic compiled (trilinear.c, bit-identical results, ~5x faster) when the package is built,
+and `furthest_visible_point_compiled` walks the task's lines of sight to the guiding path through
+the field (line_of_sight.c, the same point as the array expression).
 
 Collision test (thesis §3.5, eq. 3.19): the drone collides when `sdf_value(position) < r`, with
 `r` the radius of the sphere that encloses the drone.
@@ -19,6 +21,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -69,43 +72,177 @@ def _lerp(low, high, t):
     return low + t * (high - low)
 
 
-_TRILINEAR_LIBRARY_PATTERN = "libmjquad_sdf*.so"
-_trilinear_function = None  # the compiled lookup once loaded; False if the library is missing
+_SDF_LIBRARY_PATTERN = "libmjquad_sdf*.so"
+_sdf_library = None  # the compiled library once loaded; False if it is missing
+# The compiled functions once looked up; False if missing (or switched off, e.g. by a test).
+_trilinear_function = None
+_visible_point_function = None
+
+
+def _compiled_library():
+    """The built libmjquad_sdf (trilinear.c, line_of_sight.c), or None when the package was not
+    built."""
+    global _sdf_library
+    if _sdf_library is None:
+        candidates = sorted(Path(__file__).resolve().parent.glob(_SDF_LIBRARY_PATTERN))
+        _sdf_library = ctypes.CDLL(str(candidates[-1])) if candidates else False
+    return _sdf_library or None
+
+
+_GRID_ARGTYPES = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p,
+                  ctypes.c_double]  # values, nx, ny, nz, origin, spacing
+
+
+def _compiled_function(name: str, argtypes):
+    """Function `name` of the library with its signature declared (returns void), or False."""
+    library = _compiled_library()
+    function = getattr(library, name, None) if library is not None else None
+    if function is None:
+        return False
+    function.argtypes = _GRID_ARGTYPES + argtypes
+    function.restype = None
+    return function
 
 
 def _compiled_trilinear():
     """mjq_sdf_trilinear from the built library, or None when the package was not built."""
     global _trilinear_function
     if _trilinear_function is None:
-        candidates = sorted(Path(__file__).resolve().parent.glob(_TRILINEAR_LIBRARY_PATTERN))
-        _trilinear_function = False
-        if candidates:
-            function = ctypes.CDLL(str(candidates[-1])).mjq_sdf_trilinear
-            pointer = ctypes.c_void_p
-            function.argtypes = [pointer, ctypes.c_int, ctypes.c_int, ctypes.c_int, pointer,
-                                 ctypes.c_double, pointer, ctypes.c_ssize_t, pointer]
-            function.restype = None
-            _trilinear_function = function
+        pointer = ctypes.c_void_p
+        _trilinear_function = _compiled_function("mjq_sdf_trilinear",
+                                                 [pointer, ctypes.c_ssize_t, pointer])
     return _trilinear_function or None
+
+
+def _compiled_visible_point():
+    """mjq_furthest_visible_point from the built library, or None when the package was not
+    built."""
+    global _visible_point_function
+    if _visible_point_function is None:
+        pointer, integer, double = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+        _visible_point_function = _compiled_function(
+            "mjq_furthest_visible_point",
+            [pointer] * 8 + [integer, ctypes.c_ssize_t, double, integer, integer, double,
+                             pointer, integer])
+        if _visible_point_function:
+            _visible_point_function.restype = ctypes.c_int
+    return _visible_point_function or None
+
+
+# Proof bounds of the grids the line-of-sight walk has seen: id(values) -> (weak reference to
+# values, bounds (4,)). A grid is read in full once (~50 ms for a scene); the task's grids are
+# never changed in place.
+_proof_bounds_cache: dict = {}
+
+
+def _proof_bounds(values: np.ndarray, spacing_m: float) -> np.ndarray:
+    """mjq_sdf_proof_bounds of a C-ordered float32 grid (4,): the largest change of the
+    interpolant per metre along x, y, z and the slack a proof leaves (m), computed once."""
+    key = (id(values), values.ctypes.data, values.shape, float(spacing_m))
+    cached = _proof_bounds_cache.get(key)
+    if cached is not None and cached[0]() is values:
+        return cached[1]
+    library = _compiled_library()
+    bounds = np.empty(4, dtype=np.float64)
+    library.mjq_sdf_proof_bounds.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int,
+                                             ctypes.c_int, ctypes.c_double, ctypes.c_void_p]
+    library.mjq_sdf_proof_bounds.restype = None
+    library.mjq_sdf_proof_bounds(values.ctypes.data, *values.shape, float(spacing_m),
+                                 bounds.ctypes.data)
+    for stale in [k for k, (ref, _) in _proof_bounds_cache.items() if ref() is None]:
+        del _proof_bounds_cache[stale]
+    _proof_bounds_cache[key] = (weakref.ref(values), bounds)
+    return bounds
+
+
+def _compiled_grid(values, origin):
+    """(C-ordered float32 values, float64 origin (3,)) for the compiled lookups, or None where
+    they do not apply (values not a float32 NumPy grid)."""
+    if not (isinstance(values, np.ndarray) and values.dtype == np.float32 and values.ndim == 3):
+        return None
+    # float64 origin and spacing are exact conversions of what NumPy would promote them to.
+    origin = np.ascontiguousarray(origin, dtype=np.float64).reshape(3)
+    return np.ascontiguousarray(values), origin
 
 
 def _sdf_value_compiled(values, origin, spacing_m, points):
     """sdf_value for NumPy arrays through trilinear.c, or None where it does not apply (another
     dtype than float32 values and float64 points, or the library is not built)."""
     function = _compiled_trilinear()
-    if function is None or not (isinstance(values, np.ndarray) and values.dtype == np.float32
-                                and values.ndim == 3 and isinstance(points, np.ndarray)
-                                and points.dtype == np.float64 and points.shape[-1:] == (3,)):
+    grid = _compiled_grid(values, origin)
+    if function is None or grid is None or not (
+            isinstance(points, np.ndarray) and points.dtype == np.float64
+            and points.shape[-1:] == (3,)):
         return None
-    # float64 origin and spacing are exact conversions of what NumPy would promote them to.
-    origin = np.ascontiguousarray(origin, dtype=np.float64).reshape(3)
-    values = np.ascontiguousarray(values)
+    values, origin = grid
     flat_points = np.ascontiguousarray(points).reshape(-1, 3)  # (P, 3)
     count = flat_points.shape[0]
     out = np.empty(count, dtype=np.float64)
     function(values.ctypes.data, *values.shape, origin.ctypes.data, float(spacing_m),
              flat_points.ctypes.data, count, out.ctypes.data)
     return out.reshape(points.shape[:-1])
+
+
+def _float64_arrays(*arrays):
+    """The arrays as C-ordered float64 NumPy arrays, or None if one is something else."""
+    if not all(isinstance(array, np.ndarray) and array.dtype == np.float64 for array in arrays):
+        return None
+    return [np.ascontiguousarray(array) for array in arrays]
+
+
+# Fewer viewers than this per thread are not worth starting a thread for (~20 us).
+_MIN_VIEWERS_PER_THREAD = 64
+
+
+def furthest_visible_point_compiled(values, origin, spacing_m, paths, path_id, viewers_m,
+                                    arclength_m, clearance_m, step_m: float, num_targets: int,
+                                    num_samples: int, nthread: int = 1):
+    """The furthest visible guiding-path point of each viewer, through line_of_sight.c.
+
+    paths: mjquad.track.geometry.PathArrays of P paths (fields (P, S, ...)); path_id: int (N,)
+    each viewer's path; viewers_m: (N, 3) float64; arclength_m: (N,) where each walk starts.
+    The targets are the path points at arclength_m + k * step_m (k < num_targets, clipped to the
+    path, as samples_ahead places them); target k >= 1 is blocked when any of the num_samples
+    points j / num_samples (j = 1..M) of the line from the viewer comes closer than clearance_m
+    (SDF < clearance_m, or NaN) to an obstacle. Returns (N, 3) m: the last target before the
+    first blocked one, exactly the point that furthest_visible_point picks with segment_is_free
+    and sdf_value; the walk stops early and skips the samples that the field's Lipschitz bound
+    proves clear (line_of_sight.c). Runs on up to nthread threads (the viewers split between
+    them, at least _MIN_VIEWERS_PER_THREAD each). `values` must not change in place once used
+    here (its bounds are computed once). None where the compiled walk does not apply (other
+    dtypes or shapes, a path id out of range, or the library not built).
+    """
+    function = _compiled_visible_point()
+    grid = _compiled_grid(values, origin)
+    arrays = _float64_arrays(viewers_m, arclength_m, paths.seg_start, paths.seg_vec,
+                             paths.seg_len, paths.cum_len)
+    if (function is None or grid is None or arrays is None or np.ndim(clearance_m) != 0
+            or not values.flags.c_contiguous):  # a copy would cost more than it saves
+        return None
+    viewers_m, arclength_m, seg_start, seg_vec, seg_len, cum_len = arrays
+    count = viewers_m.shape[0] if viewers_m.ndim == 2 else -1
+    num_paths, num_segments = seg_len.shape if seg_len.ndim == 2 else (0, 0)
+    path_id = np.asarray(path_id)
+    if (viewers_m.shape != (count, 3) or arclength_m.shape != (count,)
+            or path_id.shape != (count,) or path_id.dtype.kind not in "iu"
+            or seg_start.shape != (num_paths, num_segments, 3) or seg_vec.shape != seg_start.shape
+            or cum_len.shape != (num_paths, num_segments + 1) or num_segments < 1
+            or num_targets < 1 or num_samples < 1
+            or (count and not (0 <= path_id.min() and path_id.max() < num_paths))):
+        return None
+    values, origin = grid
+    path_id = np.ascontiguousarray(path_id, dtype=np.int32)
+    bounds = _proof_bounds(values, spacing_m)
+    out = np.empty((count, 3), dtype=np.float64)
+    failed = function(values.ctypes.data, *values.shape, origin.ctypes.data, float(spacing_m),
+                      bounds.ctypes.data, viewers_m.ctypes.data, arclength_m.ctypes.data,
+                      path_id.ctypes.data, seg_start.ctypes.data, seg_vec.ctypes.data,
+                      seg_len.ctypes.data, cum_len.ctypes.data, num_segments, count,
+                      float(step_m), int(num_targets), int(num_samples), float(clearance_m),
+                      out.ctypes.data, max(1, min(int(nthread), count // _MIN_VIEWERS_PER_THREAD)))
+    if failed:
+        raise MemoryError("line_of_sight.c: out of memory for the line-of-sight walk")
+    return out
 
 
 def sdf_value(values, origin, spacing_m, points, xp=np):

@@ -100,23 +100,43 @@ def passed_checkpoint(bank: TrackBank, track_id, prev_arclength_m, arclength_m, 
 
 def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store_uniform,
                        store_probability: float, allowed, position_m, quaternion, velocity_mps,
-                       body_rates_radps, rotor_speeds_radps, next_waypoint, xp=np):
+                       body_rates_radps, rotor_speeds_radps, next_waypoint, xp=np,
+                       in_place: bool = False):
     """Store the current state at the passed checkpoint, with probability store_probability.
 
     track_id, checkpoint_index (-1: none), next_waypoint: int (N,); store_uniform: (N,) in [0, 1);
     allowed: bool (N,), e.g. not crashed this step. State arrays are (N, k).
-    Returns the updated store (a masked write, so it jits).
-    """
-    num_tracks, num_checkpoints = store.next_waypoint.shape[1:]
-    write = (checkpoint_index >= 0) & (store_uniform < store_probability) & allowed  # (N,)
-    mask = (
-        write[:, None, None]
-        & (xp.arange(num_tracks)[None, :, None] == track_id[:, None, None])
-        & (xp.arange(num_checkpoints)[None, None, :] == checkpoint_index[:, None, None])
-    )  # (N, T, C)
+    Returns the updated store; the given one is left as it was, except with in_place (NumPy
+    only), which writes into the given arrays and returns them (no copy of the whole store).
 
-    def put(stored, current):
-        return xp.where(mask[..., None], current[:, None, None, :], stored)
+    With NumPy each environment rewrites one row of its store, [env, track, checkpoint] (the row
+    of checkpoint 0 keeps its value where nothing is stored), so a step costs O(N) rather than the
+    size of the store; with JAX it is a masked write over the store, which jits and vmaps.
+    """
+    write = (checkpoint_index >= 0) & (store_uniform < store_probability) & allowed  # (N,)
+    if xp is np:
+        rows = (np.arange(write.shape[0]), track_id, np.maximum(checkpoint_index, 0))
+
+        def put(stored, current):
+            kept = stored[rows]  # (N, ...)
+            flag = write.reshape(write.shape + (1,) * (kept.ndim - 1))
+            updated = stored if in_place else stored.copy()
+            updated[rows] = np.where(flag, current, kept)
+            return updated
+    else:
+        if in_place:
+            raise ValueError(f"record_checkpoints: in_place=True needs NumPy arrays, got xp={xp}")
+        # The masked write is the form the MJX throughput figures (README) were measured with.
+        num_tracks, num_checkpoints = store.next_waypoint.shape[1:]
+        mask = (
+            write[:, None, None]
+            & (xp.arange(num_tracks)[None, :, None] == track_id[:, None, None])
+            & (xp.arange(num_checkpoints)[None, None, :] == checkpoint_index[:, None, None])
+        )  # (N, T, C)
+
+        def put(stored, current):
+            flag = mask.reshape(mask.shape + (1,) * (stored.ndim - 3))
+            return xp.where(flag, current.reshape(current.shape[:1] + (1, 1) + current.shape[1:]), stored)
 
     return CheckpointStore(
         position_m=put(store.position_m, position_m),
@@ -124,7 +144,7 @@ def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store
         velocity_mps=put(store.velocity_mps, velocity_mps),
         body_rates_radps=put(store.body_rates_radps, body_rates_radps),
         rotor_speeds_radps=put(store.rotor_speeds_radps, rotor_speeds_radps),
-        next_waypoint=xp.where(mask, next_waypoint[:, None, None], store.next_waypoint),
+        next_waypoint=put(store.next_waypoint, next_waypoint),
     )
 
 

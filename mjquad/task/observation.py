@@ -60,16 +60,15 @@ def yaw_quaternion(yaw_rad, xp=np):
     return xp.stack([xp.cos(half), zero, zero, xp.sin(half)], axis=-1)
 
 
-def _blocks(grid_values):
-    """(..., 144, k) in row-major 12 x 12 order -> (..., 16, 9, k): rays grouped by block."""
-    lead = grid_values.shape[:-2]
-    k = grid_values.shape[-1]
+def _block_ray_indices() -> np.ndarray:
+    """Row-major ray index of each block's rays, (16, 9): block-major, rows then columns."""
     n, b = POOLED_GRID_SIZE, DEPTH_POOL_SIZE
-    # row index = block_row * 3 + row_in_block, same for columns
-    grid = grid_values.reshape(lead + (n, b, n, b, k))
-    ndim = len(lead)
-    order = tuple(range(ndim)) + (ndim, ndim + 2, ndim + 1, ndim + 3, ndim + 4)
-    return grid.transpose(order).reshape(lead + (n * n, b * b, k))
+    # ray index = (block_row * 3 + row_in_block) * 12 + block_col * 3 + col_in_block
+    grid = np.arange(NUM_RAYS).reshape(n, b, n, b)  # block_row, row_in_block, block_col, col
+    return grid.transpose(0, 2, 1, 3).reshape(n * n, b * b)
+
+
+BLOCK_RAYS = _block_ray_indices()  # (16, 9)
 
 
 def pool_depths(depths_m, ray_directions_body, max_range_m: float, xp=np):
@@ -78,16 +77,17 @@ def pool_depths(depths_m, ray_directions_body, max_range_m: float, xp=np):
     depths_m: (..., 144) hit distances (m), negative for a miss (MuJoCo's -1).
     ray_directions_body: (144, 3) unit ray directions in the body frame, row-major grid.
     Returns (pooled (..., 16) m in [0, max_range_m], directions (..., 16, 3) body frame of the
-    ray that gave each block's minimum).
+    ray that gave each block's minimum, the first such ray of the block on a tie).
     """
     depths_m = xp.asarray(depths_m)
     ranged = xp.where(depths_m < 0, max_range_m, xp.clip(depths_m, 0.0, max_range_m))
-    blocks = _blocks(ranged[..., None])[..., 0]  # (..., 16, 9)
-    nearest = xp.argmin(blocks, axis=-1)  # (..., 16)
-    pooled = xp.take_along_axis(blocks, nearest[..., None], axis=-1)[..., 0]
-    direction_blocks = _blocks(xp.asarray(ray_directions_body))  # (16, 9, 3)
-    direction_blocks = xp.broadcast_to(direction_blocks, nearest.shape + (9, 3))
-    directions = xp.take_along_axis(direction_blocks, nearest[..., None, None], axis=-2)[..., 0, :]
+    blocks = ranged[..., BLOCK_RAYS]  # (..., 16, 9)
+    nearest = xp.argmin(blocks, axis=-1)  # (..., 16) position inside the block
+    pooled = xp.min(blocks, axis=-1)
+    # Position e in block b is ray BLOCK_RAYS[b, 0] + (e // 3) * 12 + e % 3.
+    ray = (BLOCK_RAYS[:, 0] + (nearest // DEPTH_POOL_SIZE) * DEPTH_GRID_SIZE
+           + nearest % DEPTH_POOL_SIZE)  # (..., 16)
+    directions = xp.asarray(ray_directions_body)[ray]  # (..., 16, 3)
     return pooled, directions
 
 

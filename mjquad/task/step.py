@@ -5,16 +5,18 @@ and the 144 ray distances to `task_step`, which returns everything else: the nex
 observation, the reward and its terms, the end-of-episode flags and the updated checkpoint store.
 `begin_episodes` does the same for the first observation after a reset. Both take the array
 module `xp` (numpy or jax.numpy), work on a leading batch dimension N and are jittable: the
-config is static (Python values), everything else is arrays.
+config is static (Python values), everything else is arrays. With NumPy the search for the
+furthest visible path point runs compiled (mjquad/sdf/line_of_sight.c), with the same result.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
-from mjquad.sdf.grid import sdf_value
+from mjquad.sdf.grid import furthest_visible_point_compiled, sdf_value
 from mjquad.task.checkpoints import (
     CheckpointStore,
     EpisodeStart,
@@ -89,22 +91,42 @@ def _sdf(context: TaskContext, points, xp):
     return sdf_value(context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, points, xp)
 
 
-def _guidance(config: TaskConfig, context: TaskContext, track_id, position_m, xp):
+def _guidance(config: TaskConfig, context: TaskContext, track_id, position_m, xp, nthread=1):
     """Closest guiding-path point and the furthest visible one for each environment."""
     path = track_path(context.bank, track_id)  # (N, Pmax, ...)
     _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp)
-    visible_m = furthest_visible_point(
-        path,
-        position_m,
-        arclength_m,
-        lambda points: _sdf(context, points, xp),
-        visibility_clearance_m(config, context),
-        config.visible_point_step_m,
-        config.visible_point_max_ahead_m,
-        xp,
-        los_step_m=config.visible_point_los_step_m,
-    )
+    visible_m = None
+    if xp is np:
+        visible_m = _furthest_visible_point_compiled(config, context, track_id, position_m,
+                                                     arclength_m, nthread)
+    if visible_m is None:
+        visible_m = furthest_visible_point(
+            path,
+            position_m,
+            arclength_m,
+            lambda points: _sdf(context, points, xp),
+            visibility_clearance_m(config, context),
+            config.visible_point_step_m,
+            config.visible_point_max_ahead_m,
+            xp,
+            los_step_m=config.visible_point_los_step_m,
+        )
     return arclength_m, distance_m, visible_m
+
+
+def _furthest_visible_point_compiled(config: TaskConfig, context: TaskContext, track_id,
+                                     position_m, arclength_m, nthread: int):
+    """furthest_visible_point for NumPy arrays through the compiled line-of-sight walk, which
+    stops at the first blocked line (the array version samples every line): the same point bit
+    for bit. None where the compiled walk does not apply (see furthest_visible_point_compiled)."""
+    step_m, max_ahead_m = config.visible_point_step_m, config.visible_point_max_ahead_m
+    # The target and line sample counts as samples_ahead and furthest_visible_point fix them.
+    num_targets = int(math.ceil(max_ahead_m / step_m)) + 1
+    los_samples = int(math.ceil(max_ahead_m / (config.visible_point_los_step_m or step_m))) + 1
+    return furthest_visible_point_compiled(
+        context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, context.bank.path,
+        track_id, position_m, arclength_m, visibility_clearance_m(config, context), step_m,
+        num_targets, los_samples, nthread)  # (N, 3)
 
 
 def visibility_clearance_m(config: TaskConfig, context: TaskContext):
@@ -139,17 +161,19 @@ def _observe(config: TaskConfig, context: TaskContext, physics: PhysicsState, ro
 
 
 def begin_episodes(config: TaskConfig, context: TaskContext, start: EpisodeStart,
-                   depths_m, speed_limit_mps, xp=np):
+                   depths_m, speed_limit_mps, xp=np, *, nthread: int = 1):
     """Task state and first observation of episodes starting at `start`.
 
     depths_m: (N, 144) ray distances at the start state (ignored without depth);
-    speed_limit_mps: () or (N,) v_max for these episodes.
+    speed_limit_mps: () or (N,) v_max for these episodes; nthread: threads of the compiled
+    line-of-sight walk (NumPy only).
     Returns (TaskState, observation (N, obs size)).
     """
     physics = PhysicsState(start.position_m, start.quaternion, start.velocity_mps,
                            start.body_rates_radps, start.rotor_speeds_radps)
     rotation = rotation_matrix_from_quaternion(physics.quaternion, xp)
-    arclength_m, _, visible_m = _guidance(config, context, start.track_id, physics.position_m, xp)
+    arclength_m, _, visible_m = _guidance(config, context, start.track_id, physics.position_m, xp,
+                                          nthread)
     next_waypoint_m, _ = _next_waypoint_position(context.bank, start.track_id, start.next_waypoint,
                                                  xp)
     observation, _, _ = _observe(config, context, physics, rotation, next_waypoint_m, visible_m,
@@ -168,19 +192,23 @@ def begin_episodes(config: TaskConfig, context: TaskContext, start: EpisodeStart
 
 def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physics: PhysicsState,
               depths_m, checkpoints: CheckpointStore, store_uniform, xp=np,
-              physics_ok=None) -> StepResult:
+              physics_ok=None, *, nthread: int = 1,
+              checkpoints_in_place: bool = False) -> StepResult:
     """Advance the task by one control step after the backend's physics substeps.
 
     depths_m: (N, 144) ray distances (m, -1 for no hit) cast at the new state;
     store_uniform: (N,) uniforms in [0, 1) for the checkpoint store draw;
     physics_ok: optional bool (N,), False where the engine reported a failure (treated as a
     non-finite state).
+    nthread: threads of the compiled line-of-sight walk (NumPy only);
+    checkpoints_in_place: write the checkpoint store's rows into the given arrays instead of a
+    copy of them, for a caller that keeps only the returned store (NumPy only).
     """
     bank = context.bank
     track_id = state.track_id
     rotation = rotation_matrix_from_quaternion(physics.quaternion, xp)  # (N, 3, 3)
     arclength_m, distance_m, visible_m = _guidance(config, context, track_id,
-                                                   physics.position_m, xp)
+                                                   physics.position_m, xp, nthread)
 
     # Waypoint passing (eq. 3.20), only while a waypoint is left.
     waypoint_m, waypoint_index = _next_waypoint_position(bank, track_id, state.next_waypoint, xp)
@@ -252,7 +280,7 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
         checkpoints, track_id, checkpoint_index, store_uniform,
         config.checkpoint_store_probability, xp.logical_not(termination.terminated),
         physics.position_m, physics.quaternion, physics.velocity_mps, physics.body_rates_radps,
-        physics.rotor_speeds_radps, next_waypoint, xp)
+        physics.rotor_speeds_radps, next_waypoint, xp, in_place=checkpoints_in_place)
 
     new_state = TaskState(
         track_id=track_id,

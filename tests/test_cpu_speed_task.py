@@ -1,0 +1,136 @@
+"""The faster task math gives the same numbers: the O(N) checkpoint-store write (NumPy copy, NumPy
+in place, JAX jit) equals the whole-store masked write, the gather-based depth pooling equals
+block-by-block pooling, and a batched CPU rollout with the compiled line-of-sight walk and the
+in-place store equals one on the NumPy expressions bit for bit."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import mjquad.backends.mujoco_cpu as mujoco_cpu
+import mjquad.sdf.grid as grid
+from mjquad.backends.mujoco_cpu import MjQuadVectorEnv
+from mjquad.task.checkpoints import CheckpointStore, record_checkpoints
+from mjquad.task.observation import pool_depths
+
+
+def masked_write(store, track_id, checkpoint_index, store_uniform, probability, allowed, state,
+                 next_waypoint):
+    """The store update written as a whole-store masked write (what the task computed before)."""
+    num_tracks, num_checkpoints = store.next_waypoint.shape[1:]
+    write = (checkpoint_index >= 0) & (store_uniform < probability) & allowed
+    mask = (write[:, None, None] & (np.arange(num_tracks)[None, :, None] == track_id[:, None, None])
+            & (np.arange(num_checkpoints)[None, None, :] == checkpoint_index[:, None, None]))
+    fields = [np.where(mask[..., None], current[:, None, None, :], stored)
+              for stored, current in zip(store[:5], state)]
+    return CheckpointStore(*fields, np.where(mask, next_waypoint[:, None, None],
+                                             store.next_waypoint))
+
+
+def random_store_update(rng, num_envs=300, num_tracks=3, num_checkpoints=7):
+    store = CheckpointStore(*(rng.normal(size=(num_envs, num_tracks, num_checkpoints, k))
+                              for k in (3, 4, 3, 3, 4)),
+                            rng.integers(0, 5, (num_envs, num_tracks, num_checkpoints)).astype(
+                                np.int32))
+    track_id = rng.integers(0, num_tracks, num_envs).astype(np.int32)
+    checkpoint_index = rng.integers(-1, num_checkpoints, num_envs).astype(np.int32)
+    store_uniform = rng.random(num_envs)
+    allowed = rng.random(num_envs) < 0.8
+    state = [rng.normal(size=(num_envs, k)) for k in (3, 4, 3, 3, 4)]
+    next_waypoint = rng.integers(0, 5, num_envs).astype(np.int32)
+    return store, (track_id, checkpoint_index, store_uniform, 0.5, allowed, *state, next_waypoint)
+
+
+def test_row_writes_equal_the_masked_write_copy_in_place_and_jit():
+    store, args = random_store_update(np.random.default_rng(0))
+    want = masked_write(store, *args[:5], args[5:10], args[10])
+    written = (args[1] >= 0) & (args[2] < 0.5) & args[4]
+    assert 50 < written.sum() < 250  # both writes and keeps
+    copied = record_checkpoints(store, *args)
+    for got, expected, before in zip(copied, want, store):
+        np.testing.assert_array_equal(got, expected)
+        assert got is not before
+    np.testing.assert_array_equal(store.position_m, masked_write(  # the input is unchanged
+        store, *args[:4], np.zeros_like(args[4]), args[5:10], args[10]).position_m)
+    jitted = jax.jit(lambda s, *a: record_checkpoints(s, *a, xp=jnp), static_argnums=4)
+    on_jax = jitted(jax.tree_util.tree_map(jnp.asarray, store),
+                    *[jnp.asarray(a) if i != 3 else a for i, a in enumerate(args)])
+    for got, expected in zip(on_jax, want):
+        np.testing.assert_allclose(np.asarray(got), expected, rtol=1e-6)  # float32 on JAX
+    in_place = record_checkpoints(store, *args, in_place=True)
+    for got, expected, before in zip(in_place, want, store):
+        assert got is before
+        np.testing.assert_array_equal(got, expected)
+
+
+def test_in_place_needs_numpy():
+    store, args = random_store_update(np.random.default_rng(1), num_envs=4)
+    with pytest.raises(ValueError, match="in_place"):
+        record_checkpoints(jax.tree_util.tree_map(jnp.asarray, store),
+                           *[jnp.asarray(a) if i != 3 else a for i, a in enumerate(args)],
+                           xp=jnp, in_place=True)
+
+
+def block_pooling(depths_m, directions, max_range_m):
+    """Each 3 x 3 block's minimum and the direction of its first minimal ray, block by block."""
+    ranged = np.where(depths_m < 0, max_range_m, np.clip(depths_m, 0.0, max_range_m))
+    grid_m = ranged.reshape(-1, 12, 12)
+    pooled = np.empty((grid_m.shape[0], 16))
+    chosen = np.empty((grid_m.shape[0], 16, 3))
+    for row in range(4):
+        for col in range(4):
+            block = grid_m[:, 3 * row:3 * row + 3, 3 * col:3 * col + 3].reshape(-1, 9)
+            nearest = np.argmin(block, axis=-1)
+            pooled[:, 4 * row + col] = block[np.arange(len(block)), nearest]
+            ray = (3 * row + nearest // 3) * 12 + 3 * col + nearest % 3
+            chosen[:, 4 * row + col] = directions[ray]
+    return pooled, chosen
+
+
+def test_pooling_equals_block_by_block_pooling_with_ties_and_misses():
+    rng = np.random.default_rng(2)
+    depths = np.round(rng.uniform(-1.0, 12.0, (50, 144)), 0)  # many ties, misses, far hits
+    directions = rng.normal(size=(144, 3))
+    want = block_pooling(depths, directions, 10.0)
+    for xp in (np, jnp):
+        pooled, chosen = pool_depths(xp.asarray(depths), xp.asarray(directions), 10.0, xp)
+        np.testing.assert_allclose(np.asarray(pooled), want[0], rtol=1e-6)
+        np.testing.assert_allclose(np.asarray(chosen), want[1], rtol=1e-6)
+    pooled, chosen = pool_depths(depths, directions, 10.0)
+    np.testing.assert_array_equal(pooled, want[0])
+    np.testing.assert_array_equal(chosen, want[1])
+
+
+def rollout(num_envs=64, steps=120):
+    env = MjQuadVectorEnv(["forest_0"], num_envs, nthread=2)
+    rng = np.random.default_rng(3)
+    observations, _ = env.reset(seed=5)
+    records = [observations]
+    hover = 2.0 * env.world.platform.hover_thrust_n / env.world.platform.collective_thrust_max_n - 1
+    for _ in range(steps):
+        actions = np.clip(rng.normal(0.0, 0.3, (num_envs, 4)) + [hover, 0, 0, 0], -1, 1)
+        observations, rewards, terminated, truncated, _ = env.step(actions)
+        records += [observations, rewards, terminated, truncated]
+    return records, env.runner.checkpoints
+
+
+def test_cpu_rollout_equals_the_numpy_expressions_bit_for_bit(monkeypatch):
+    fast, fast_store = rollout()
+    # The reference: the array version of the visible-point search and a copied store.
+    task_step = mujoco_cpu.task_step
+
+    def plain_task_step(*args, **kwargs):
+        kwargs.update(nthread=1, checkpoints_in_place=False)
+        return task_step(*args, **kwargs)
+
+    monkeypatch.setattr(grid, "_visible_point_function", False)
+    monkeypatch.setattr(mujoco_cpu, "task_step", plain_task_step)
+    plain, plain_store = rollout()
+    assert sum(int(np.sum(r)) for r in fast[3::4]) > 10  # episodes ended and were reset
+    for ours, theirs in zip(fast, plain):
+        np.testing.assert_array_equal(ours, theirs)
+    for ours, theirs in zip(fast_store, plain_store):
+        np.testing.assert_array_equal(ours, theirs)
+    # Some checkpoints were stored along the way.
+    assert np.any(fast_store.velocity_mps != 0.0)
