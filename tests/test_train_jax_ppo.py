@@ -78,3 +78,17 @@ def test_two_devices_give_the_same_parameters_as_one_device_with_the_same_global
     values = dict(line.split() for line in result.stdout.splitlines() if line.startswith(("max_diff", "moved")))
     assert float(values["moved"]) > 1e-3  # three updates changed the parameters...
     assert float(values["max_diff"]) < 1e-5  # ...identically with shard_map over 2 devices and vmap on 1
+
+
+def test_a_shorter_last_chunk_reuses_the_compiled_chunk_and_gives_the_same_numbers():
+    small = dict(total_timesteps=16 * 8 * 5, num_envs=16, num_steps=8, num_minibatches=2, update_epochs=1,
+                 policy_hidden=(8, 8), value_hidden=(8, 8))
+    results = {}
+    for chunk in (3, 1):  # 5 updates as 3 + 2 (the 2 in a 3-slot chunk), and as 5 single updates
+        train = make_train(PPOConfig(updates_per_chunk=chunk, **small), PointReachJax())
+        state = train(jax.random.PRNGKey(0))
+        assert train.env_steps(state) == small["total_timesteps"]
+        assert list(train._chunks) == [chunk]  # one compiled chunk per run
+        policy = train.export_policy(state)
+        results[chunk] = np.concatenate([np.ravel(array) for layer in policy.layers for array in layer])
+    np.testing.assert_array_equal(results[3], results[1])

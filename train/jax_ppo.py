@@ -419,14 +419,23 @@ class JaxPPO:
         )
         return state, log
 
-    def _chunk(self, num_updates: int):
-        if num_updates not in self._chunks:
+    def _chunk(self, length: int):
+        """The jitted chunk of `length` update slots; a chunk call does the first `num_updates`
+        (a traced argument) and leaves the state unchanged in the rest, so the last, shorter chunk
+        of a run needs no compilation of its own."""
+        if length not in self._chunks:
 
-            def chunk_shard(state):
-                return jax.lax.scan(self._update_shard, state, None, length=num_updates)
+            def chunk_shard(state, num_updates):
+                def update_slot(state, slot):
+                    new_state, log = self._update_shard(state)
+                    active = slot < num_updates
+                    state = jax.tree.map(lambda new, old: jnp.where(active, new, old), new_state, state)
+                    return state, jax.tree.map(lambda value: jnp.where(active, value, 0.0), log)
 
-            self._chunks[num_updates] = self._parallel(self._over_runs(chunk_shard))
-        return self._chunks[num_updates]
+                return jax.lax.scan(update_slot, state, jnp.arange(length))
+
+            self._chunks[length] = self._parallel(self._over_runs(chunk_shard))
+        return self._chunks[length]
 
     # ----- host-side API -----
     def init(self, rng, restored: dict | None = None) -> TrainState:
@@ -457,8 +466,11 @@ class JaxPPO:
         learning rate and the sums "episode/count", "episode/return", "episode/<metric>" of the
         episodes that ended in each update.
         """
-        state, log = self._chunk(num_updates or self.config.updates_per_chunk)(state)
-        return state, {name: first_shard(value) for name, value in log.items()}
+        num_updates = num_updates or self.config.updates_per_chunk
+        length = max(num_updates, self.config.updates_per_chunk)
+        counts = jnp.full((self.config.num_shards,) + ((self.num_runs,) if self.num_runs > 1 else ()), num_updates)
+        state, log = self._chunk(length)(state, counts)
+        return state, {name: first_shard(value)[..., :num_updates] for name, value in log.items()}
 
     def shard0(self, state: TrainState) -> dict:
         """Host copies of the replicated parts of the state (for checkpoints and export)."""

@@ -31,7 +31,9 @@ POLICY_PATTERNS = {
     "ours": "{track}.npz",
 }
 DEFAULT_METHODS = ("polynomial", "min_time_rl", "no_depth", "ours")
-DEFAULT_TRACKS = tuple(f"{scene}_{i}" for scene in ("forest", "office", "racing") for i in range(4))
+# The thesis's three scene families (Table 5.3) and our obstacle course, tracks 0-3 of each.
+DEFAULT_TRACKS = tuple(f"{scene}_{i}" for scene in ("forest", "office", "racing", "obstacle_course")
+                       for i in range(4))
 
 # Thesis Table 5.3 (seed text lines ~506-530): best of 30 flight times in seconds.
 THESIS_METHODS = ("Polynomial", "Sampling-based", "Minimum-time RL", "Perception-aware")
