@@ -59,7 +59,8 @@ ctbr_plugin = Extension(
 cpu_backend = Extension(
     "mjquad.backends.libmjquad_cpu",
     sources=["mjquad/backends/static_rays.c", "mjquad/backends/zero_clock.c"],
-    include_dirs=[os.path.join(mujoco_dir, "include")],
+    include_dirs=[os.path.join(mujoco_dir, "include"), "mjquad/csrc"],
+    depends=["mjquad/csrc/thread_split.h"],
     extra_compile_args=["-O3", "-std=c11", "-Wall", "-Wextra"],
     extra_objects=[os.path.join(mujoco_dir, "libmujoco.so.4.0.1")],
     extra_link_args=["-Wl,-rpath,$ORIGIN/../../mujoco", "-pthread"],
@@ -69,6 +70,8 @@ cpu_backend = Extension(
 sdf_lookup = Extension(
     "mjquad.sdf.libmjquad_sdf",
     sources=["mjquad/sdf/trilinear.c", "mjquad/sdf/line_of_sight.c"],
+    include_dirs=["mjquad/csrc"],
+    depends=["mjquad/csrc/thread_split.h"],
     extra_compile_args=["-O2", "-std=c11", "-Wall", "-Wextra", "-ffp-contract=off"],
     extra_link_args=["-pthread"],  # the line-of-sight search splits environments over threads
     libraries=["m"],

@@ -16,10 +16,11 @@
 // the Python GIL for the whole call.
 
 #include <math.h>
-#include <pthread.h>
 #include <stdlib.h>
 
 #include <mujoco/mujoco.h>
+
+#include "thread_split.h"
 
 // Padding of bounding spheres and boxes (m) and of the ray cone (radians): far above the
 // rounding error of the intersection arithmetic, far below any obstacle size.
@@ -342,34 +343,16 @@ int mjq_cast_static_rays(const mjModel* m, const mjData* d, int ngeom, const int
   if (nthread > nenv) {
     nthread = nenv > 0 ? nenv : 1;
   }
-  RayJob jobs[64];
-  pthread_t threads[64];
-  int started[64] = {0};
-  if (nthread > 64) {
-    nthread = 64;
+  RayJob jobs[MJQ_MAX_THREADS];
+  if (nthread > MJQ_MAX_THREADS) {
+    nthread = MJQ_MAX_THREADS;
   }
   RayJob base = {m, d, ngeom, geom_id, center, radius, box_lo, box_hi, nenv, nray, origin,
                  direction, rotation, range, dist, hit_geom, 0, 0};
-  int failed = 0;
   for (int t = 0; t < nthread; t++) {
     jobs[t] = base;
     jobs[t].env_begin = (int)((long long)nenv * t / nthread);
     jobs[t].env_end = (int)((long long)nenv * (t + 1) / nthread);
   }
-  // The caller's thread takes the first share; the others run on new threads.
-  for (int t = 1; t < nthread; t++) {
-    started[t] = pthread_create(&threads[t], NULL, cast_environments, &jobs[t]) == 0;
-    if (!started[t]) {
-      failed |= cast_environments(&jobs[t]) != NULL;
-    }
-  }
-  failed |= cast_environments(&jobs[0]) != NULL;
-  for (int t = 1; t < nthread; t++) {
-    if (started[t]) {
-      void* result = NULL;
-      pthread_join(threads[t], &result);
-      failed |= result != NULL;
-    }
-  }
-  return failed;
+  return mjq_run_jobs(cast_environments, jobs, sizeof(RayJob), nthread);
 }

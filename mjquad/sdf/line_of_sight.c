@@ -23,14 +23,15 @@
 // Viewers are split over POSIX threads; the caller (ctypes) releases the Python GIL.
 
 #include <math.h>
-#include <pthread.h>
 #include <stddef.h>
 #include <stdlib.h>
+
+#include "thread_split.h"
 
 void mjq_sdf_trilinear(const float* values, int nx, int ny, int nz, const double origin[3],
                        double spacing, const double* points, ptrdiff_t npoint, double* out);
 
-#define MAX_THREADS 64
+#define MAX_THREADS MJQ_MAX_THREADS
 
 // What the proofs need to know about a grid (4): the largest change of the trilinear interpolant
 // per metre along x, y and z, and the slack (m) a proof must leave. The change per metre is the
@@ -232,28 +233,11 @@ int mjq_furthest_visible_point(const float* values, int nx, int ny, int nz,
   }
   nthread = nthread < 1 ? 1 : (nthread > MAX_THREADS ? MAX_THREADS : nthread);
   VisibilityJob jobs[MAX_THREADS];
-  pthread_t threads[MAX_THREADS];
-  int started[MAX_THREADS] = {0};
   for (int t = 0; t < nthread; t++) {
     jobs[t] = (VisibilityJob){values, nx, ny, nz, origin, spacing, bounds, viewers, arclength,
                               path_id, seg_start, seg_vec, seg_len, cum_len, nseg, step, ntarget,
                               nsample, clearance, out, nview * t / nthread,
                               nview * (t + 1) / nthread};
   }
-  int failed = 0;
-  for (int t = 1; t < nthread; t++) {
-    started[t] = pthread_create(&threads[t], NULL, furthest_visible_of_job, &jobs[t]) == 0;
-    if (!started[t]) {
-      failed |= furthest_visible_of_job(&jobs[t]) != NULL;
-    }
-  }
-  failed |= furthest_visible_of_job(&jobs[0]) != NULL;
-  for (int t = 1; t < nthread; t++) {
-    if (started[t]) {
-      void* result = NULL;
-      pthread_join(threads[t], &result);
-      failed |= result != NULL;
-    }
-  }
-  return failed;
+  return mjq_run_jobs(furthest_visible_of_job, jobs, sizeof(VisibilityJob), nthread);
 }
