@@ -126,7 +126,8 @@ def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store
     else:
         if in_place:
             raise ValueError(f"record_checkpoints: in_place=True needs NumPy arrays, got xp={xp}")
-        # The masked write is the form the MJX throughput figures (README) were measured with.
+        # Under vmap each call holds one environment's store: a masked write over its (T, C)
+        # rows keeps the jitted step free of scatters.
         num_tracks, num_checkpoints = store.next_waypoint.shape[1:]
         mask = (
             write[:, None, None]
