@@ -306,7 +306,8 @@ def _run_jax(args, config, run_dir: Path) -> int:
         if args.max_wall_s is not None and now - started > args.max_wall_s:
             raise _WallBudgetSpent
 
-    variant_names = tuple(getattr(env, "variant_names", ()))[: config.num_runs]
+    # Track names (a .yaml path's stem) name each run's scalars and policy file.
+    variant_names = tuple(Path(name).stem for name in getattr(env, "variant_names", ()))[: config.num_runs]
     latest_state = {"state": state}
     started = time.perf_counter()
     try:
@@ -325,7 +326,7 @@ def _run_jax(args, config, run_dir: Path) -> int:
             for run, name in enumerate(variant_names):
                 run_metadata = {**metadata, "track": name, "run": run, "num_runs": config.num_runs}
                 trainer.export_policy(state, env_config, platform_params, run_metadata, run=run).save(
-                    run_dir / "policies" / f"{Path(name).stem}.npz")
+                    run_dir / "policies" / f"{name}.npz")
         else:
             policy = trainer.export_policy(state, env_config, platform_params, metadata)
             policy.save(run_dir / "policy.npz")

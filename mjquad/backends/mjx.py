@@ -164,8 +164,11 @@ class MjxQuadEnv:
         self.model = build_mjx_model(self.world)
         self.index = quad_index(self.model)
         self.mjx_model = mjx.put_model(self.model)
-        self._scene_data = self._forward_data()
-        self._ray_scene = self._build_ray_scene(max_ray_candidates)
+        # One CPU forward pass places the static geoms, for the simulation and for the rays.
+        forward = mujoco.MjData(self.model)
+        mujoco.mj_forward(self.model, forward)
+        self._scene_data = mjx.put_data(self.model, forward)
+        self._ray_scene = self._build_ray_scene(forward, max_ray_candidates)
         self._substep = make_mjx_substep(self.model, self.platform)
         self._context = _context_as_jax(self.world.context)
         self._enabled_tracks = jnp.asarray(self.world.enabled_tracks)
@@ -196,14 +199,9 @@ class MjxQuadEnv:
         """The platform parameters as a plain dict (stored with trained policies)."""
         return dataclasses.asdict(self.platform)
 
-    def _forward_data(self) -> mjx.Data:
-        """MJX data after one CPU forward pass: the static geom poses the rays read."""
-        data = mujoco.MjData(self.model)
-        mujoco.mj_forward(self.model, data)
-        return mjx.put_data(self.model, data)
-
-    def _build_ray_scene(self, max_candidates) -> RayScene | None:
-        """The static geoms for mjx_rays, or None (mjx.ray path) for other geom types."""
+    def _build_ray_scene(self, data: mujoco.MjData, max_candidates) -> RayScene | None:
+        """The static geoms for mjx_rays (poses from `data`, after mj_forward), or None (mjx.ray
+        path) for other geom types."""
         missing = unsupported_geom_types(self.model, self.index.body_id)
         if missing:
             warnings.warn(f"scene {self.world.scene.name} has hittable geoms of types {missing}: "
@@ -212,8 +210,6 @@ class MjxQuadEnv:
             return None
         if max_candidates == "scene":
             max_candidates = scene_max_candidates(self.world.scene.name)
-        data = mujoco.MjData(self.model)
-        mujoco.mj_forward(self.model, data)
         return build_ray_scene(self.model, data, self.index.body_id,
                                self.config.depth_max_range_m, max_candidates)
 
@@ -301,7 +297,8 @@ class MjxQuadEnv:
     # ----- episodes -----
     def _start_episode(self, rng, checkpoints: CheckpointStore, checkpoint_depths_m,
                        train_progress, track_mask):
-        """Draw an episode start on one of the tracks of track_mask (T,) bool; returns (physics data, rotor speeds (4,), drag (3,), TaskState,
+        """Draw an episode start on one of the tracks of track_mask (T,) bool; returns (physics
+        data, rotor speeds (4,), drag (3,), TaskState,
         observation (obs_size,), from_checkpoint ()). Casts no ray: the start's depth is looked
         up (mjx_start_depths)."""
         track_key, flag_key, checkpoint_key, drag_key = jax.random.split(rng, 4)

@@ -41,7 +41,7 @@ from gymnasium.vector.utils import batch_space
 from mjquad.backends.cpu_library import cpu_library
 from mjquad.backends.static_rays import StaticRayCaster
 from mjquad.quad.controller import normalized_to_ctbr
-from mjquad.quad.model import build_model, quad_index
+from mjquad.quad.model import quad_index
 from mjquad.task.checkpoints import (
     EpisodeStart,
     ResetUniforms,
@@ -87,10 +87,6 @@ def cpu_model(world: TaskWorld) -> mujoco.MjModel:
     return world_model(world, "cpu")
 
 
-def _has_joints(body: mujoco.MjsBody) -> bool:
-    return bool(body.joints) or any(_has_joints(child) for child in body.bodies)
-
-
 def physics_model(world: TaskWorld) -> mujoco.MjModel:
     """cpu_model without the scene's static geoms, for stepping the drone only.
 
@@ -98,17 +94,7 @@ def physics_model(world: TaskWorld) -> mujoco.MjModel:
     all of them at every RK4 stage (~1/3 of a control step in the forest); the rays read the
     obstacles from the full model instead. Joints, and so the state layout, stay as in cpu_model.
     """
-    spec = mujoco.MjSpec.from_file(str(world.scene.xml_path))
-    for geom in list(spec.worldbody.geoms):
-        spec.delete(geom)
-    for body in list(spec.worldbody.bodies):
-        if not _has_joints(body):
-            spec.delete(body)
-    model = build_model(spec, world.platform, backend="cpu", camera=world.camera,
-                        timestep_s=world.config.physics_dt_s)
-    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-    return model
+    return world_model(world, "cpu", drone_only=True)
 
 
 class _SinglePhysics:
@@ -155,9 +141,8 @@ class _SinglePhysics:
         directions (1, nray, 3); the drone's own geoms are excluded."""
         return self.rays.cast(origins_m, directions_world)
 
-    def cast_body(self, origins_m, rotations, directions_body, ids=None) -> np.ndarray:
-        """As cast, with body-frame directions (nray, 3) and rotations (1, 3, 3) body to world
-        (ids: unused, for the batched adapter's signature)."""
+    def cast_body(self, origins_m, rotations, directions_body) -> np.ndarray:
+        """As cast, with body-frame directions (nray, 3) and rotations (1, 3, 3) body to world."""
         return self.rays.cast_body(origins_m, rotations, directions_body)
 
 
@@ -216,14 +201,9 @@ class _BatchPhysics:
         return PhysicsState(qpos[:, 0:3].copy(), qpos[:, 3:7].copy(), qvel[:, 0:3].copy(),
                             qvel[:, 3:6].copy(), self._plugin_state[:, ix.rotor_speed_slice].copy())
 
-    def cast(self, origins_m, directions_world, ids=None) -> np.ndarray:
-        """Ray distances (n, nray) as _SinglePhysics.cast, for the n envs `ids` (default all)
-        whose origins (n, 3) and directions (n, nray, 3) are given (the scene is static, so
-        which envs they are does not matter)."""
-        return self.rays.cast(origins_m, directions_world)
-
-    def cast_body(self, origins_m, rotations, directions_body, ids=None) -> np.ndarray:
-        """As cast, with body-frame directions (nray, 3) and rotations (n, 3, 3) body to world."""
+    def cast_body(self, origins_m, rotations, directions_body) -> np.ndarray:
+        """Ray distances (n, nray) as _SinglePhysics.cast_body, for any n envs (origins (n, 3),
+        rotations (n, 3, 3)): the scene is static, so which envs they are does not matter."""
         return self.rays.cast_body(origins_m, rotations, directions_body)
 
 
@@ -251,7 +231,7 @@ class CpuTaskRunner:
         """Speed limit of the episodes that start from now on (§4.3 schedule)."""
         self.speed_limit_mps = self.config.speed_limit_mps(float(progress))
 
-    def _depths(self, physics: PhysicsState, ids=None) -> np.ndarray:
+    def _depths(self, physics: PhysicsState) -> np.ndarray:
         """(n, 144) distances; all misses when the observation has no depth (no rays cast)."""
         n = physics.position_m.shape[0]
         if not self.config.uses_depth:
@@ -259,7 +239,7 @@ class CpuTaskRunner:
         rotation = rotation_matrix_from_quaternion(physics.quaternion)  # (n, 3, 3)
         # The caster turns the body-frame directions itself (per env, inside its threads).
         return self.physics.cast_body(physics.position_m, rotation,
-                                      self.world.context.ray_directions_body, ids=ids)
+                                      self.world.context.ray_directions_body)
 
     def reset(self, ids) -> np.ndarray:
         """Start new episodes for envs `ids` (int array); returns their observations."""
@@ -274,7 +254,7 @@ class CpuTaskRunner:
         self.physics.write_start(ids, start)
         start_physics = PhysicsState(start.position_m, start.quaternion, start.velocity_mps,
                                      start.body_rates_radps, start.rotor_speeds_radps)
-        depths = self._depths(start_physics, None if self.num_envs == 1 else ids)
+        depths = self._depths(start_physics)
         state, observation = begin_episodes(self.config, world.context, start, depths,
                                             self.speed_limit_mps, nthread=self.nthread)
         if self.state is None:

@@ -84,9 +84,7 @@ def pool_depths(depths_m, ray_directions_body, max_range_m: float, xp=np):
     blocks = ranged[..., BLOCK_RAYS]  # (..., 16, 9)
     nearest = xp.argmin(blocks, axis=-1)  # (..., 16) position inside the block
     pooled = xp.min(blocks, axis=-1)
-    # Position e in block b is ray BLOCK_RAYS[b, 0] + (e // 3) * 12 + e % 3.
-    ray = (BLOCK_RAYS[:, 0] + (nearest // DEPTH_POOL_SIZE) * DEPTH_GRID_SIZE
-           + nearest % DEPTH_POOL_SIZE)  # (..., 16)
+    ray = xp.asarray(BLOCK_RAYS)[xp.arange(BLOCK_RAYS.shape[0]), nearest]  # (..., 16)
     directions = xp.asarray(ray_directions_body)[ray]  # (..., 16, 3)
     return pooled, directions
 

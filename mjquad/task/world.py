@@ -89,13 +89,29 @@ def load_task_world(track_names: Sequence[str], config: TaskConfig | None = None
     )
 
 
-def world_model(world: TaskWorld, backend: str) -> mujoco.MjModel:
-    """The world's scene with the quadrotor for backend "cpu" (plugin) or "mjx" (plain motors).
+def _without_static_bodies(xml_path) -> mujoco.MjSpec:
+    """The scene's spec with the world's geoms and every body without a joint removed."""
+    def has_joints(body: mujoco.MjsBody) -> bool:
+        return bool(body.joints) or any(has_joints(child) for child in body.bodies)
+
+    spec = mujoco.MjSpec.from_file(str(xml_path))
+    for geom in list(spec.worldbody.geoms):
+        spec.delete(geom)
+    for body in list(spec.worldbody.bodies):
+        if not has_joints(body):
+            spec.delete(body)
+    return spec
+
+
+def world_model(world: TaskWorld, backend: str, drone_only: bool = False) -> mujoco.MjModel:
+    """The world's scene with the quadrotor for backend "cpu" (plugin) or "mjx" (plain motors);
+    drone_only: without the scene's static geoms and bodies (same joints and state layout).
 
     Sensors are off (the camera rangefinder would cast its rays at every substep; the backends
     cast the depth rays once per control step) and so are contacts (collisions come from the SDF).
     """
-    model = build_model(world.scene.xml_path, world.platform, backend=backend, camera=world.camera,
+    scene = _without_static_bodies(world.scene.xml_path) if drone_only else world.scene.xml_path
+    model = build_model(scene, world.platform, backend=backend, camera=world.camera,
                         timestep_s=world.config.physics_dt_s)
     model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
     model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
