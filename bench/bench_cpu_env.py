@@ -15,7 +15,11 @@ scaling, state reads, infos, and the autoresets, whose first-observation task ma
 step that ends an episode; their rays count as rays).
 
     python bench/bench_cpu_env.py [--seconds 1] [--repeats 5] [--num-envs 256 1024]
-                                  [--threads 1 2]
+                                  [--threads 1 2] [--forest-random 256]
+
+--forest-random N measures MjQuad-ForestRandom-v0 over N procedural variants instead of
+forest_0: the same physics, with the rays and the SDF computed analytically from each
+environment's own trunks in NumPy (mjquad.backends.trunk_rays, mjquad.task.obstacles).
 """
 
 from __future__ import annotations
@@ -52,8 +56,17 @@ def _windows(step, steps_per_call: int, seconds: float, repeats: int):
     return float(np.median(rates)), float(np.median(core_us))
 
 
-def bench_single(seconds: float, repeats: int):
-    env = MjQuadEnv(["forest_0"])
+def _world(args):
+    """None (forest_0) or the procedural forests' world of --forest-random N variants."""
+    if not args.forest_random:
+        return None
+    from mjquad.task.forest_random import random_forest_world
+
+    return random_forest_world(args.forest_random)
+
+
+def bench_single(seconds: float, repeats: int, world=None):
+    env = MjQuadEnv(["forest_0"], world=world)
     rng = np.random.default_rng(0)
     env.reset(seed=0)
 
@@ -117,8 +130,8 @@ def split_step(env: MjQuadVectorEnv, actions, steps: int = 30) -> dict:
             for name, values in samples.items()}
 
 
-def bench_batched(num_envs: int, nthread: int, seconds: float, repeats: int):
-    env = MjQuadVectorEnv(["forest_0"], num_envs, nthread=nthread)
+def bench_batched(num_envs: int, nthread: int, seconds: float, repeats: int, world=None):
+    env = MjQuadVectorEnv(["forest_0"], num_envs, nthread=nthread, world=world)
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     actions = hover_actions(rng, env.world.platform, (num_envs,))
@@ -137,15 +150,20 @@ def main():
     parser.add_argument("--num-envs", type=int, nargs="+", default=[256, 1024])
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--skip-single", action="store_true")
+    parser.add_argument("--forest-random", type=int, default=0, metavar="N",
+                        help="measure MjQuad-ForestRandom-v0 with N variants instead of forest_0")
     args = parser.parse_args()
+    world = _world(args)
+    print(f"env: {'MjQuad-ForestRandom-v0, %d variants' % args.forest_random if world else 'forest_0'}")
     print(f"CPU cores visible: {os.cpu_count()}, load average (1 min) before: "
           f"{os.getloadavg()[0]:.2f}")
     if not args.skip_single:
-        rate, core_us = bench_single(args.seconds, args.repeats)
+        rate, core_us = bench_single(args.seconds, args.repeats, world)
         print(f"single env:                 {rate:8.0f} env-steps/s  ({core_us:6.1f} core-us/step)")
     for num_envs in args.num_envs:
         for nthread in args.threads:
-            rate, core_us, split = bench_batched(num_envs, nthread, args.seconds, args.repeats)
+            rate, core_us, split = bench_batched(num_envs, nthread, args.seconds, args.repeats,
+                                                 world)
             parts = ", ".join(f"{name} {value:.1f}" for name, value in split.items())
             print(f"batched N={num_envs:5d} threads={nthread}: {rate:8.0f} env-steps/s  "
                   f"({core_us:6.1f} core-us/step; us per env: {parts})")

@@ -107,7 +107,10 @@ def main():
           f"{len(jax.devices())} device(s)")
     print(versions())
     env = make_env(args.env_id, track=args.track, observation=args.observation)
-    print(f"env: {args.env_id}, tracks {env.track_names}, observation {env.observation_size}, "
+    names = env.track_names
+    shown = names if len(names) <= 8 else f"{names[:3]} ... ({len(names)} tracks)"
+    print(f"env: {args.env_id}, tracks {shown}, depth rays: {env.depth_caster}, "
+          f"observation {env.observation_size}, "
           f"depth {'on' if env.config.uses_depth else 'off'}, {env.config.physics_substeps} "
           f"substeps of {env.config.physics_dt_s * 1e3:.1f} ms, {env.model.ngeom} geoms")
     print(f"timed: {args.steps} steps per batch size, best of {args.repeats}")

@@ -1,7 +1,8 @@
-"""Top-level subcommands: eval, compare, render, demo and train.
+"""Top-level subcommands: eval, compare, generalize, render, demo and train.
 
   mjquad eval    --policy P --track T [--runs 30] [--seed S] [--out DIR]
   mjquad compare [--tracks T ...] [--methods M ...] [--runs 30] [--out DIR]
+  mjquad generalize --policy P [P ...] [--forests 100] [--tracks T ...] [--out DIR]
   mjquad render  --policy P --track T -o flight.mp4 [--plot traj.png]
   mjquad demo    [--out DIR]
   mjquad train   ...   (the trainer, mjquad_train.cli)
@@ -47,6 +48,48 @@ def run_eval(args) -> int:
     if args.out is not None:
         paths = write_evaluation(args.out, evaluation.summary, evaluation.runs)
         print("wrote " + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
+def _add_generalize(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "generalize", help="fly policies in unseen procedural forests and on other tracks",
+        description="Each policy flies --forests held-out MjQuad-ForestRandom-v0 variants (seeds "
+                    "1,000,000 on, never in a training bank) --forest-runs times each, then "
+                    "--track-runs times on each of --tracks (e.g. the forest set's eval tracks "
+                    "forest_gen_5 forest_gen_6, or office_0 as an unknown environment). One "
+                    "table row per policy and set; with policy snapshots of one run "
+                    "(mjquad train --export-every) the rows give success against the speed "
+                    "limit each was trained with.")
+    parser.add_argument("--policy", required=True, nargs="+", help="policy .npz files")
+    parser.add_argument("--forests", type=int, default=100, help="held-out forests (default 100)")
+    parser.add_argument("--forest-runs", type=int, default=1, help="runs per forest (default 1)")
+    parser.add_argument("--tracks", nargs="*", default=[], help="further tracks to fly")
+    parser.add_argument("--track-runs", type=int, default=10, help="runs per track (default 10)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of run 0 (default 0)")
+    parser.add_argument("--out", type=Path, help="folder for generalization.md and .csv")
+    parser.add_argument("--threads", type=int, default=0, help="physics threads (0: all CPUs)")
+    parser.set_defaults(func=run_generalize)
+
+
+def run_generalize(args) -> int:
+    import csv
+    from dataclasses import asdict
+
+    from mjquad.evaluation.generalize import generalization_table, markdown_rows
+
+    rows = generalization_table(args.policy, args.forests, args.forest_runs, args.tracks,
+                                args.track_runs, seed=args.seed, nthread=args.threads)
+    table = markdown_rows(rows)
+    print(table, end="")
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "generalization.md").write_text(table)
+        with (args.out / "generalization.csv").open("w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(asdict(rows[0])))
+            writer.writeheader()
+            writer.writerows(asdict(row) for row in rows)
+        print(f"wrote {args.out / 'generalization.md'}, {args.out / 'generalization.csv'}")
     return 0
 
 
@@ -97,7 +140,10 @@ def _add_render(subparsers) -> None:
     parser = subparsers.add_parser(
         "render", help="video of one flight (chase + onboard camera) and a trajectory plot")
     parser.add_argument("--policy", required=True, help="policy .npz file or baseline name")
-    parser.add_argument("--track", required=True, help="track name or .yaml path")
+    where = parser.add_mutually_exclusive_group(required=True)
+    where.add_argument("--track", help="track name or .yaml path")
+    where.add_argument("--forest-seed", type=int,
+                       help="a procedural forest of MjQuad-ForestRandom-v0 (its variant seed)")
     parser.add_argument("-o", "--output", type=Path, default=Path("flight.mp4"),
                         help="video file (.mp4, or .gif)")
     parser.add_argument("--plot", type=Path, help="also write the trajectory/telemetry figure")
@@ -110,11 +156,14 @@ def _add_render(subparsers) -> None:
 
 
 def run_render(args) -> int:
-    from mjquad.render import render_flight
+    from mjquad.render import render_flight, render_forest_variant
 
-    rendered = render_flight(args.policy, args.track, args.output, width=args.width,
-                             height=args.height, fps=args.fps, max_seconds=args.seconds,
-                             seed=args.seed, plot=args.plot)
+    options = dict(width=args.width, height=args.height, fps=args.fps, max_seconds=args.seconds,
+                   seed=args.seed, plot=args.plot)
+    if args.forest_seed is not None:
+        rendered = render_forest_variant(args.policy, args.forest_seed, args.output, **options)
+    else:
+        rendered = render_flight(args.policy, args.track, args.output, **options)
     log = rendered.log
     print(f"{log.pilot} on {log.track}: {log.outcome[0]} after {log.time_s[log.end_step[0]]:.2f} s;"
           f" wrote {rendered.video_path} ({len(rendered.frames)} frames)"
@@ -184,9 +233,10 @@ def _fail(message: str) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add eval, compare, render, demo and train to the `mjquad` command."""
+    """Add eval, compare, generalize, render, demo and train to the `mjquad` command."""
     _add_eval(subparsers)
     _add_compare(subparsers)
+    _add_generalize(subparsers)
     _add_render(subparsers)
     _add_demo(subparsers)
     _add_train(subparsers)

@@ -13,6 +13,10 @@ batched CPU environment). `track` is a shipped track name of the ID's scene or a
   MjQuad-ForestMulti-v0     the 7 generalization tracks forest_gen_0..6 (thesis §4.3.1): each
                             reset samples one of the 5 train-enabled tracks, or with
                             eval_mode=True one of the 2 eval-enabled ones
+  MjQuad-ForestRandom-v0    procedural forests (mjquad.scene.random_forest): each reset samples
+                            one of `num_variants` forest-and-track variants (default 1024, seeds
+                            `first_seed`.. on, default 0), each with its own trunks, track and
+                            planned guiding path (mjquad.task.forest_random)
 
 Version history (bump the version whenever dynamics, observation or reward change):
   v0  first release: CTBR actions at 100 Hz with 5 RK4 substeps of 2 ms, the 34-d observation of
@@ -23,6 +27,7 @@ Version history (bump the version whenever dynamics, observation or reward chang
 from __future__ import annotations
 
 import dataclasses
+import importlib
 from pathlib import Path
 
 import gymnasium
@@ -38,6 +43,8 @@ SCENES = {
     "ObstacleCourse": "obstacle_course",
 }
 MULTI_TRACK_PREFIX = {"ForestMulti": ("forest", "forest_gen_")}
+# ID family -> builder of its world from (num_variants, first_seed, config)
+RANDOM_FAMILIES = {"ForestRandom": "mjquad.task.forest_random:random_forest_world"}
 VERSION = "v0"
 
 
@@ -47,7 +54,7 @@ class UnknownTrackError(ValueError):
 
 def env_ids() -> list[str]:
     """Every ID registered by register_envs()."""
-    families = list(SCENES) + list(MULTI_TRACK_PREFIX)
+    families = list(SCENES) + list(MULTI_TRACK_PREFIX) + list(RANDOM_FAMILIES)
     return [f"MjQuad-{family}-{VERSION}" for family in families]
 
 
@@ -118,6 +125,40 @@ def make_multi_vector_env(num_envs: int, family: str = "ForestMulti", **kwargs):
     return make_vector_env(num_envs, scene, tracks=tracks, **kwargs)
 
 
+def random_world(family: str, num_variants: int | None = None, first_seed: int = 0,
+                 config: TaskConfig | None = None, **task_overrides):
+    """The TaskWorld of a procedural family (RANDOM_FAMILIES), for either backend."""
+    from mjquad.task.forest_random import DEFAULT_NUM_VARIANTS
+
+    module_name, function_name = RANDOM_FAMILIES[family].split(":")
+    build = getattr(importlib.import_module(module_name), function_name)
+    count = DEFAULT_NUM_VARIANTS if num_variants is None else int(num_variants)
+    return build(count, int(first_seed), _task_config(config, task_overrides))
+
+
+def make_random_env(family: str = "ForestRandom", num_variants: int | None = None,
+                    first_seed: int = 0, config: TaskConfig | None = None, render_mode=None,
+                    render_camera: str = "chase", render_width: int = 640,
+                    render_height: int = 480, **task_overrides):
+    """One MuJoCo CPU environment over the variants of a procedural family."""
+    from mjquad.backends.mujoco_cpu import MjQuadEnv
+
+    world = random_world(family, num_variants, first_seed, config, **task_overrides)
+    return MjQuadEnv((), render_mode=render_mode, render_camera=render_camera,
+                     render_width=render_width, render_height=render_height, world=world)
+
+
+def make_random_vector_env(num_envs: int, family: str = "ForestRandom",
+                           num_variants: int | None = None, first_seed: int = 0,
+                           config: TaskConfig | None = None, nthread: int = 0, render_mode=None,
+                           **task_overrides):
+    """A batched MuJoCo CPU environment over the variants of a procedural family."""
+    from mjquad.backends.mujoco_cpu import MjQuadVectorEnv
+
+    world = random_world(family, num_variants, first_seed, config, **task_overrides)
+    return MjQuadVectorEnv((), num_envs, nthread=nthread, render_mode=render_mode, world=world)
+
+
 def register_envs() -> None:
     """Register every mjquad ID with Gymnasium (idempotent)."""
     for family, scene in SCENES.items():
@@ -126,6 +167,9 @@ def register_envs() -> None:
     for family in MULTI_TRACK_PREFIX:
         _register(f"MjQuad-{family}-{VERSION}", "mjquad.envs:make_multi_env",
                   "mjquad.envs:make_multi_vector_env", {"family": family})
+    for family in RANDOM_FAMILIES:
+        _register(f"MjQuad-{family}-{VERSION}", "mjquad.envs:make_random_env",
+                  "mjquad.envs:make_random_vector_env", {"family": family})
 
 
 def _register(env_id: str, entry_point: str, vector_entry_point: str, kwargs: dict) -> None:

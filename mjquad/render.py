@@ -181,11 +181,46 @@ def render_flight(pilot, track: str, output=None, width: int = 480, height: int 
     from mjquad.backends.mujoco_cpu import MjQuadEnv
 
     pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
-    if fps <= 0:
-        raise ValueError(f"fps must be > 0, got {fps}")
     parsed = load_track(track)
     env = MjQuadEnv([str(track)], evaluation_config(pilot))
-    camera = FlightCamera(env, parsed, width, height)
+    return _film(env, parsed, pilot, output, width, height, fps, max_seconds, seed, plot)
+
+
+def render_forest_variant(pilot, forest_seed: int, output=None, width: int = 480,
+                          height: int = 360, fps: float = 30.0, max_seconds: float | None = None,
+                          seed: int = 0, plot=None, workdir=None) -> RenderedFlight:
+    """As render_flight, in the procedural forest of `forest_seed` (MjQuad-ForestRandom-v0).
+
+    The variant's trunks are written into a scene MJCF (in `workdir`, default a temporary
+    folder) so that the cameras see them; the task reads them from the world's trunk set, as
+    in training. Arguments as render_flight.
+    """
+    import tempfile
+
+    from mjquad.backends.mujoco_cpu import MjQuadEnv
+    from mjquad.scene import load_scene
+    from mjquad.scene.families import write_scene
+    from mjquad.scene.random_forest import sample_forest_variant, variant_scene
+    from mjquad.task.forest_random import variant_trunks
+    from mjquad.task.world import build_task_world
+
+    pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
+    variant = sample_forest_variant(int(forest_seed))
+    with tempfile.TemporaryDirectory() as temporary:
+        xml_path = write_scene(variant_scene(variant), workdir or temporary)
+        world = build_task_world(load_scene(xml_path), [variant.track],
+                                 evaluation_config(pilot), trunks=variant_trunks([variant]))
+        env = MjQuadEnv((), world=world)
+        return _film(env, variant.track, pilot, output, width, height, fps, max_seconds, seed,
+                     plot)
+
+
+def _film(env, track, pilot, output, width, height, fps, max_seconds, seed,
+          plot) -> RenderedFlight:
+    """Fly one run in `env` (an MjQuadEnv on `track`) and film it (see render_flight)."""
+    if fps <= 0:
+        raise ValueError(f"fps must be > 0, got {fps}")
+    camera = FlightCamera(env, track, width, height)
     dt_s = env.config.control_dt_s
     frames = []
 
@@ -198,11 +233,11 @@ def render_flight(pilot, track: str, output=None, width: int = 480, height: int 
         frames.append(camera.frame([
             f"{pilot.name}  t = {time_s:5.2f} s",
             f"speed {speed:5.2f} m/s",
-            f"waypoints {int(state.next_waypoint[0])}/{parsed.num_waypoints}"]))
+            f"waypoints {int(state.next_waypoint[0])}/{track.num_waypoints}"]))
 
     max_steps = None if max_seconds is None else int(round(max_seconds / dt_s))
     try:
-        log = fly(env, pilot, parsed, seed=seed, on_step=capture, max_steps=max_steps)
+        log = fly(env, pilot, track, seed=seed, on_step=capture, max_steps=max_steps)
     finally:
         camera.close()
         env.close()
@@ -211,5 +246,5 @@ def render_flight(pilot, track: str, output=None, width: int = 480, height: int 
     if plot is not None:
         from mjquad.evaluation.plots import flight_figure
 
-        flight_figure(log, parsed, plot, sdf_grid=env.world.scene.sdf)
+        flight_figure(log, track, plot, sdf_grid=env.world.scene.sdf)
     return RenderedFlight(stacked, fps, log, video_path)

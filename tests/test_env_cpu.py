@@ -38,7 +38,8 @@ def forest_env():
 def test_every_id_is_registered_and_unknown_tracks_list_the_available_ones():
     assert set(env_ids()) <= set(gymnasium.registry)
     assert {"MjQuad-Forest-v0", "MjQuad-Office-v0", "MjQuad-Racing-v0",
-            "MjQuad-ObstacleCourse-v0", "MjQuad-ForestMulti-v0"} == set(env_ids())
+            "MjQuad-ObstacleCourse-v0", "MjQuad-ForestMulti-v0",
+            "MjQuad-ForestRandom-v0"} == set(env_ids())
     with pytest.raises(UnknownTrackError, match="available tracks: .*forest_1"):
         gymnasium.make("MjQuad-Forest-v0", track="forest_99")
 

@@ -169,7 +169,8 @@ def test_sb3_adapter_reports_terminal_observation_and_time_limit(vector_env):
 
 def test_ids_and_track_sets():
     assert env_ids() == ["MjQuad-Forest-v0", "MjQuad-Office-v0", "MjQuad-Racing-v0",
-                         "MjQuad-ObstacleCourse-v0", "MjQuad-ForestMulti-v0"]
+                         "MjQuad-ObstacleCourse-v0", "MjQuad-ForestMulti-v0",
+                         "MjQuad-ForestRandom-v0"]
     with pytest.raises(UnknownEnvIdError, match="MjQuad-Forest-v0"):
         make_env("MjQuad-Desert-v0")
     with pytest.raises(UnknownTrackError, match="forest_0, forest_1"):

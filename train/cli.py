@@ -71,6 +71,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "track start, written to RUN_DIR/eval/step_<N>/ and logged as eval/*), plus one at "
                              f"the end; 0: none (default: {EVAL_EVERY_DEFAULT['jax']:,} for jax, "
                              f"{EVAL_EVERY_DEFAULT['sb3']:,} for sb3)")
+    parser.add_argument("--export-every", type=int, default=0, metavar="STEPS",
+                        help="environment steps between policy snapshots, RUN_DIR/policies/step_<N>.npz (a "
+                             "population: <track>.step_<N>.npz), e.g. one per speed-curriculum stage; 0: none "
+                             "(default)")
     parser.add_argument("--max-wall-s", type=float, metavar="SECONDS",
                         help="JAX: stop after the first chunk of updates that ends past this wall time, "
                              "then checkpoint and export as at the end of a run")
@@ -85,6 +89,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 class _WallBudgetSpent(Exception):
     """Raised between chunks of JAX updates once --max-wall-s has passed."""
+
+
+class _Snapshots:
+    """--export-every: a policy file each time training passes another multiple of `every` env steps."""
+
+    def __init__(self, folder: Path, every: int, start_steps: int):
+        if every < 0:
+            raise ConfigError(f"--export-every must be >= 0, got {every}")
+        self.folder, self.every = folder, int(every)
+        self.last_multiple = start_steps // every if every else 0
+
+    def due(self, env_steps: int) -> bool:
+        return self.every > 0 and env_steps // self.every > self.last_multiple
+
+    def save(self, env_steps: int, policy, prefix: str = "") -> None:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        policy.save(self.folder / f"{prefix}step_{env_steps}.npz")
+        self.last_multiple = env_steps // self.every
 
 
 def _config_class(trainer: str):
@@ -277,6 +299,7 @@ def _run_jax(args, config, run_dir: Path) -> int:
                            enabled=is_writer and not population)
     env_config, platform_params = env_descriptions(env)
     clock = {"time": time.perf_counter(), "steps": trainer.env_steps(state), "checkpoint_steps": trainer.env_steps(state)}
+    snapshots = _Snapshots(run_dir / "policies", args.export_every, trainer.env_steps(state))
 
     def save_checkpoint(state):
         if is_writer:
@@ -302,6 +325,16 @@ def _run_jax(args, config, run_dir: Path) -> int:
         if env_steps - clock["checkpoint_steps"] >= args.checkpoint_every:
             save_checkpoint(state)
             clock["checkpoint_steps"] = env_steps
+        if is_writer and snapshots.due(env_steps):
+            snapshot_metadata = {"env_id": args.env, "env_steps": env_steps, "command": " ".join(sys.argv),
+                                 "training_progress": min(env_steps / final_steps, 1.0)}
+            if population:
+                for run, name in enumerate(variant_names):
+                    snapshots.save(env_steps, trainer.export_policy(
+                        state, env_config, platform_params, {**snapshot_metadata, "track": name, "run": run}, run=run),
+                        prefix=f"{name}.")
+            else:
+                snapshots.save(env_steps, trainer.export_policy(state, env_config, platform_params, snapshot_metadata))
         evaluator.maybe_evaluate(env_steps, lambda: trainer.export_policy(state, env_config, platform_params))
         if args.max_wall_s is not None and now - started > args.max_wall_s:
             raise _WallBudgetSpent
@@ -320,6 +353,7 @@ def _run_jax(args, config, run_dir: Path) -> int:
     save_checkpoint(state)
     if is_writer:
         metadata = {"env_id": args.env, "env_steps": trainer.env_steps(state), "wall_s": wall_s,
+                    "training_progress": min(trainer.env_steps(state) / final_steps, 1.0),
                     "device": str(jax.devices()[0].device_kind), "command": " ".join(sys.argv)}
         if population:
             (run_dir / "policies").mkdir(exist_ok=True)
@@ -359,20 +393,26 @@ def _run_sb3(args, config, run_dir: Path) -> int:
     # The speed curriculum (§4.3) follows the fraction of training done, as in the JAX trainer.
     follows_progress = hasattr(getattr(venv, "vector_env", None), "set_training_progress")
 
+    # The SB3 adapter wraps our vector env, which knows the task config and the platform.
+    env_config, platform_params = env_descriptions(getattr(venv, "vector_env", venv))
+    snapshots = _Snapshots(run_dir / "policies", args.export_every, model.num_timesteps)
+
     def on_update(env_steps, scalars):
         if follows_progress:
             venv.env_method("set_training_progress", min(env_steps / config.total_timesteps, 1.0))
         logger.write(env_steps, scalars)
         _show_progress(bar, env_steps, scalars)
         evaluator.maybe_evaluate(env_steps, lambda: export_sb3_policy(model))
+        if snapshots.due(env_steps):
+            snapshots.save(env_steps, export_sb3_policy(model, env_config, platform_params, metadata={
+                "env_id": args.env, "env_steps": env_steps, "command": " ".join(sys.argv),
+                "training_progress": min(env_steps / config.total_timesteps, 1.0)}))
 
     started = time.perf_counter()
     train_sb3(model, config, on_update, lambda m: save_sb3_checkpoint(checkpoint_dir, m, config), args.checkpoint_every)
     wall_s = time.perf_counter() - started
     save_sb3_checkpoint(checkpoint_dir, model, config)
     metadata = {"env_id": args.env, "wall_s": wall_s, "device": config.device, "command": " ".join(sys.argv)}
-    # The SB3 adapter wraps our vector env, which knows the task config and the platform.
-    env_config, platform_params = env_descriptions(getattr(venv, "vector_env", venv))
     policy = export_sb3_policy(model, env_config, platform_params, metadata=metadata)
     policy.save(run_dir / "policy.npz")
     evaluator.finish(model.num_timesteps, policy)

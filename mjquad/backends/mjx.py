@@ -52,7 +52,8 @@ import numpy as np
 from gymnasium import spaces
 from mujoco import mjx
 
-from mjquad.envs import MULTI_TRACK_PREFIX, SCENES, VERSION, resolve_tracks
+from mjquad.envs import (MULTI_TRACK_PREFIX, RANDOM_FAMILIES, SCENES, VERSION, random_world,
+                         resolve_tracks)
 from mjquad.quad.controller import normalized_to_ctbr
 from mjquad.quad.model import quad_index
 from mjquad.backends.mjx_rays import (
@@ -62,6 +63,7 @@ from mjquad.backends.mjx_rays import (
     scene_max_candidates,
     unsupported_geom_types,
 )
+from mjquad.backends.trunk_rays import cast_trunk_rays
 from mjquad.backends.mjx_start_depths import (
     expand_pooled,
     record_checkpoint_depths,
@@ -84,8 +86,8 @@ from mjquad.task.observation import (
     yaw_quaternion,
 )
 from mjquad.task.reward import REWARD_TERMS
-from mjquad.task.step import PhysicsState, TaskContext, TaskState, begin_episodes, task_step
-from mjquad.task.tracks import bank_as
+from mjquad.task.step import (PhysicsState, TaskContext, TaskState, begin_episodes, context_as,
+                              task_step)
 from mjquad.task.world import TaskWorld, load_task_world, world_model
 from mjquad.track import list_tracks
 
@@ -98,6 +100,11 @@ STEP_METRICS = ("speed_mps", "waypoints_passed", "waypoint_passed", "arclength_m
 # how many of them the culling dropped (> 0: depth may miss an obstacle; raise the scene's
 # max_candidates). Both -1 on the mjx.ray path, 0 without depth.
 DEPTH_METRICS = ("depth_geoms_in_range", "depth_geoms_culled")
+# Trunks of the current track the rays test per step in the procedural forests. The most within
+# the 10 m ray range was 28 at 2,000 points in each of 64 variants' flight volumes
+# (tests/test_forest_random.py) and 30 over seeds 0..1023, so culling drops none there; a
+# denser ForestDistribution needs more (metrics["depth_geoms_culled"] counts what is dropped).
+TRUNK_CANDIDATES = 32
 
 
 class UnknownEnvIdError(ValueError):
@@ -118,16 +125,14 @@ class MjxState(NamedTuple):
     rotor_speeds_radps: jax.Array  # (4,) motor state of the CTBR twin
     drag_coefficients: jax.Array  # (3,) N s/m of this episode
     task: TaskState  # fields (1, ...)
-    checkpoints: CheckpointStore  # fields (1, T, C, ...) on the device
-    checkpoint_depths_m: jax.Array  # (1, T, C, 16) pooled depth of each stored checkpoint
+    checkpoints: CheckpointStore | None  # fields (1, T, C, ...); None: fixed (see MjxQuadEnv)
+    checkpoint_depths_m: jax.Array | None  # (1, T, C, 16) pooled depth of each stored checkpoint
     rng: jax.Array  # PRNG key
 
 
 def _context_as_jax(context: TaskContext) -> TaskContext:
     """The task context with every array on the JAX device (float32 / int32)."""
-    fields = {name: jnp.asarray(value) for name, value in context._asdict().items()
-              if name != "bank"}
-    return TaskContext(bank=bank_as(context.bank, jnp), **fields)
+    return context_as(context, jnp)
 
 
 def build_mjx_model(world: TaskWorld) -> mujoco.MjModel:
@@ -150,14 +155,21 @@ class MjxQuadEnv:
     tracks: track names or .yaml paths of one scene; config: TaskConfig (default: the thesis's);
     platform: mjquad.quad.params.Platform (default models/platform.yaml); max_ray_candidates:
     geoms of each type the depth rays test per step (mjx_rays culling), "scene" for the scene's
-    measured choice (mjx_rays.scene_max_candidates), None for all.
+    measured choice (mjx_rays.scene_max_candidates), None for all; world: a TaskWorld to fly
+    instead of loading `tracks` (config and platform are then the world's).
+
+    A world with per-track trunks (the procedural forests, mjquad.task.forest_random) casts its
+    rays with mjquad.backends.trunk_rays against the current track's trunks (the nearest
+    TRUNK_CANDIDATES of them) and keeps no checkpoint store in the state: episodes start from
+    the track start or from the initial hover states, shared by all environments
+    (TaskWorld.fixed_checkpoints). Its `checkpoints` and `checkpoint_depths_m` are None.
     """
 
     action_size = ACTION_SIZE
 
     def __init__(self, tracks: Sequence[str], config: TaskConfig | None = None, platform=None,
-                 max_ray_candidates: int | None | str = "scene"):
-        self.world = load_task_world(tracks, config, platform)
+                 max_ray_candidates: int | None | str = "scene", world: TaskWorld | None = None):
+        self.world = world if world is not None else load_task_world(tracks, config, platform)
         self.config: TaskConfig = self.world.config
         self.platform = self.world.platform
         self.observation_size = observation_size(self.config.observation)
@@ -168,9 +180,12 @@ class MjxQuadEnv:
         forward = mujoco.MjData(self.model)
         mujoco.mj_forward(self.model, forward)
         self._scene_data = mjx.put_data(self.model, forward)
-        self._ray_scene = self._build_ray_scene(forward, max_ray_candidates)
+        self._fixed_checkpoints = self.world.fixed_checkpoints
+        self._ray_scene = (None if self.world.context.trunks is not None
+                           else self._build_ray_scene(forward, max_ray_candidates))
         self._substep = make_mjx_substep(self.model, self.platform)
         self._context = _context_as_jax(self.world.context)
+        self._trunks = self._context.trunks  # None: the scene's static obstacles
         self._enabled_tracks = jnp.asarray(self.world.enabled_tracks)
         self._drag_low = jnp.asarray(self.world.drag_low)
         self._drag_high = jnp.asarray(self.world.drag_high)
@@ -215,7 +230,9 @@ class MjxQuadEnv:
 
     @property
     def depth_caster(self) -> str:
-        """Which path casts the depth rays: "mjx_rays" or "mjx.ray"."""
+        """Which path casts the depth rays: "trunk_rays", "mjx_rays" or "mjx.ray"."""
+        if self._trunks is not None:
+            return "trunk_rays"
         return "mjx.ray" if self._ray_scene is None else "mjx_rays"
 
     # ----- physics: the backend's own part -----
@@ -242,21 +259,28 @@ class MjxQuadEnv:
         return PhysicsState(qpos[None, 0:3], qpos[None, 3:7], qvel[None, 0:3], qvel[None, 3:6],
                             rotor_speeds[None, :])
 
-    def cast_depths(self, position_m, quaternion):
+    def cast_depths(self, position_m, quaternion, track_id=0):
         """(144,) ray distances (m, -1 for no hit) from the body origin at position_m (3,) with
         attitude quaternion (4,); all misses (no ray cast) when the observation has no depth.
-        On the mjx_rays path hits beyond depth_max_range_m read -1 as well (on the mjx.ray path
-        they keep their distance; the pooling clips both to the range alike)."""
-        depths, _ = self.cast_depths_counted(position_m, quaternion)
+        On the mjx_rays and trunk_rays paths hits beyond depth_max_range_m read -1 as well (on
+        the mjx.ray path they keep their distance; the pooling clips both to the range alike).
+        track_id: () int, the track whose own trunks the rays see (per-track obstacles only)."""
+        depths, _ = self.cast_depths_counted(position_m, quaternion, track_id)
         return depths
 
-    def cast_depths_counted(self, position_m, quaternion):
+    def cast_depths_counted(self, position_m, quaternion, track_id=0):
         """As cast_depths, with the culling counts {DEPTH_METRICS name: () float32}."""
         if not self.config.uses_depth:
             zero = jnp.zeros((), jnp.float32)
             return jnp.full((NUM_RAYS,), -1.0), {name: zero for name in DEPTH_METRICS}
         rotation = rotation_matrix_from_quaternion(quaternion, jnp)  # (3, 3)
         directions = self._context.ray_directions_body @ rotation.T  # (144, 3) world
+        if self._trunks is not None:
+            depths, in_range, culled = cast_trunk_rays(
+                self._trunks, jnp.asarray(track_id)[None], position_m[None], directions[None],
+                self.config.depth_max_range_m, jnp, TRUNK_CANDIDATES)
+            return depths[0], {"depth_geoms_in_range": in_range[0].astype(jnp.float32),
+                               "depth_geoms_culled": culled[0].astype(jnp.float32)}
         if self._ray_scene is not None:
             cast = cast_rays(self._ray_scene, position_m, directions)
             return cast.distance_m, {
@@ -271,9 +295,11 @@ class MjxQuadEnv:
         not_counted = jnp.full((), -1.0, jnp.float32)
         return jax.vmap(cast)(directions), {name: not_counted for name in DEPTH_METRICS}
 
-    def _depths(self, physics: PhysicsState):
-        """(1, 144) ray distances at the drone's state (batch of one), and the culling counts."""
-        depths, counts = self.cast_depths_counted(physics.position_m[0], physics.quaternion[0])
+    def _depths(self, physics: PhysicsState, track_id):
+        """(1, 144) ray distances at the drone's state (batch of one) on track track_id (1,),
+        and the culling counts."""
+        depths, counts = self.cast_depths_counted(physics.position_m[0], physics.quaternion[0],
+                                                  track_id[0])
         return depths[None, :], counts
 
     def pooled_depths(self, depths_m):
@@ -287,11 +313,14 @@ class MjxQuadEnv:
         hover states, cast once (see mjx_start_depths)."""
         bank = self._context.bank
         cast = jax.jit(jax.vmap(self.cast_depths))
+        tracks = jnp.arange(bank.start_yaw_rad.shape[0])
         track_starts = self.pooled_depths(cast(bank.start_position_m,
-                                         yaw_quaternion(bank.start_yaw_rad, jnp)))
+                                               yaw_quaternion(bank.start_yaw_rad, jnp), tracks))
         store = self._initial_store
         lead = store.position_m.shape[:-1]  # (1, T, C)
-        hover = cast(store.position_m.reshape(-1, 3), store.quaternion.reshape(-1, 4))
+        hover_tracks = jnp.broadcast_to(tracks[None, :, None], lead).reshape(-1)
+        hover = cast(store.position_m.reshape(-1, 3), store.quaternion.reshape(-1, 4),
+                     hover_tracks)
         return track_starts, self.pooled_depths(hover).reshape(lead + (-1,))
 
     # ----- episodes -----
@@ -363,8 +392,10 @@ class MjxQuadEnv:
         }
         state = MjxState(obs=obs, reward=zero, terminated=zero, truncated=zero, metrics=metrics,
                          info=info, physics=data, rotor_speeds_radps=rotor_speeds,
-                         drag_coefficients=drag, task=task, checkpoints=self._initial_store,
-                         checkpoint_depths_m=self._initial_checkpoint_depths, rng=rng)
+                         drag_coefficients=drag, task=task,
+                         checkpoints=None if self._fixed_checkpoints else self._initial_store,
+                         checkpoint_depths_m=(None if self._fixed_checkpoints
+                                              else self._initial_checkpoint_depths), rng=rng)
         # Python floats in the task functions give weakly typed arrays; step returns strong
         # ones, and a mismatch would make jit compile step twice.
         return jax.tree.map(lambda leaf: jnp.asarray(leaf, dtype=leaf.dtype), state)
@@ -379,7 +410,7 @@ class MjxQuadEnv:
         data, rotor_speeds = self._run_substeps(state.physics, command, state.rotor_speeds_radps,
                                                 state.drag_coefficients)
         physics = self._read(data, rotor_speeds)
-        depths, depth_counts = self._depths(physics)
+        depths, depth_counts = self._depths(physics, state.task.track_id)
         rng, store_key, reset_key = jax.random.split(state.rng, 3)
         store_uniform = jax.random.uniform(store_key, (1,))
         result = task_step(self.config, self._context, state.task, physics, depths,
@@ -389,14 +420,19 @@ class MjxQuadEnv:
         terminated = termination.terminated[0]
         truncated = termination.truncated[0]
         done = terminated | truncated
-        checkpoint_depths = record_checkpoint_depths(
-            state.checkpoint_depths_m, state.task.track_id, result.info["checkpoint_passed"],
-            store_uniform, self.config.checkpoint_store_probability,
-            jnp.logical_not(termination.terminated), self.pooled_depths(depths))
+        if self._fixed_checkpoints:
+            checkpoint_depths = None
+            start_store, start_depths_m = self._initial_store, self._initial_checkpoint_depths
+        else:
+            checkpoint_depths = record_checkpoint_depths(
+                state.checkpoint_depths_m, state.task.track_id, result.info["checkpoint_passed"],
+                store_uniform, self.config.checkpoint_store_probability,
+                jnp.logical_not(termination.terminated), self.pooled_depths(depths))
+            start_store, start_depths_m = result.checkpoints, checkpoint_depths
 
         progress = state.info["train_progress"]
         new_data, new_rotor, new_drag, new_task, new_obs, new_from_checkpoint = (
-            self._start_episode(reset_key, result.checkpoints, checkpoint_depths, progress,
+            self._start_episode(reset_key, start_store, start_depths_m, progress,
                                 state.info["track_mask"]))
 
         def pick(new, old):
@@ -440,7 +476,8 @@ class MjxQuadEnv:
 
 def env_ids() -> list[str]:
     """The IDs `make_env` knows (the same as mjquad.envs.env_ids())."""
-    return [f"MjQuad-{family}-{VERSION}" for family in list(SCENES) + list(MULTI_TRACK_PREFIX)]
+    families = list(SCENES) + list(MULTI_TRACK_PREFIX) + list(RANDOM_FAMILIES)
+    return [f"MjQuad-{family}-{VERSION}" for family in families]
 
 
 def _config(config: TaskConfig | None, overrides: dict) -> TaskConfig:
@@ -450,14 +487,22 @@ def _config(config: TaskConfig | None, overrides: dict) -> TaskConfig:
 
 
 def make_env(env_id: str, track=None, tracks=None, config: TaskConfig | None = None,
-             platform=None, **task_overrides) -> MjxQuadEnv:
+             platform=None, num_variants: int | None = None, first_seed: int = 0,
+             **task_overrides) -> MjxQuadEnv:
     """The functional MJX env of a Gymnasium ID (see mjquad.envs): `track` picks a track of the
     ID's scene (a name or a .yaml path), `tracks` several; other keywords override TaskConfig
     fields (e.g. eval_mode=True). MjQuad-ForestMulti-v0 samples the 5 train-enabled
-    forest_gen tracks per reset, or the 2 eval-enabled ones with eval_mode=True."""
+    forest_gen tracks per reset, or the 2 eval-enabled ones with eval_mode=True.
+    MjQuad-ForestRandom-v0 samples one of num_variants procedural forests (seeds first_seed..)."""
     family = env_id.removeprefix("MjQuad-").removesuffix(f"-{VERSION}")
     if env_id not in env_ids():
         raise UnknownEnvIdError(f"unknown env id '{env_id}'; available: {', '.join(env_ids())}")
+    if family in RANDOM_FAMILIES:
+        if track is not None or tracks is not None:
+            raise ValueError(f"{env_id} draws its own tracks; it takes num_variants and "
+                             f"first_seed, not track={track!r} / tracks={tracks!r}")
+        world = random_world(family, num_variants, first_seed, config, **task_overrides)
+        return MjxQuadEnv((), platform=platform, world=world)
     if family in MULTI_TRACK_PREFIX:
         scene, prefix = MULTI_TRACK_PREFIX[family]
         names = [name for name in list_tracks(scene) if name.startswith(prefix)]

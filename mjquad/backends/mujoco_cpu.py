@@ -40,6 +40,7 @@ from gymnasium.vector.utils import batch_space
 
 from mjquad.backends.cpu_library import cpu_library
 from mjquad.backends.static_rays import StaticRayCaster
+from mjquad.backends.trunk_rays import cast_trunk_rays
 from mjquad.quad.controller import normalized_to_ctbr
 from mjquad.quad.model import quad_index
 from mjquad.task.checkpoints import (
@@ -217,9 +218,12 @@ class CpuTaskRunner:
         self.num_envs = physics.num_envs
         self.nthread = physics.nthread  # for the task's compiled lookups
         self.rngs = [np.random.default_rng(seed) for seed in seeds]
-        self.checkpoints = initial_checkpoint_store(world.bank, self.num_envs,
-                                                    world.hover_rotor_speed_radps)
+        # A fixed store (world.fixed_checkpoints) is one row that every environment reads.
+        self.checkpoints = initial_checkpoint_store(
+            world.bank, 1 if world.fixed_checkpoints else self.num_envs,
+            world.hover_rotor_speed_radps)
         self.speed_limit_mps = self.config.speed_limit_mps()
+        self.track_masks = None  # (N, T) bool of pin_tracks, else world.enabled_tracks for all
         self.state = None
         self.from_checkpoint = np.zeros(self.num_envs, dtype=bool)
         self.physics_state = None
@@ -231,12 +235,33 @@ class CpuTaskRunner:
         """Speed limit of the episodes that start from now on (§4.3 schedule)."""
         self.speed_limit_mps = self.config.speed_limit_mps(float(progress))
 
-    def _depths(self, physics: PhysicsState) -> np.ndarray:
-        """(n, 144) distances; all misses when the observation has no depth (no rays cast)."""
+    def pin_tracks(self, track_ids) -> None:
+        """Environment i flies track track_ids[i] of the bank in every episode from now on
+        (e.g. one environment per held-out forest); None: all sample the enabled tracks."""
+        if track_ids is None:
+            self.track_masks = None
+            return
+        track_ids = np.asarray(track_ids, dtype=np.int64)
+        num_tracks = self.world.bank.num_tracks
+        if track_ids.shape != (self.num_envs,) or np.any((track_ids < 0) | (track_ids >= num_tracks)):
+            raise ValueError(f"pin_tracks needs {self.num_envs} track ids in [0, {num_tracks}), "
+                             f"got {track_ids.tolist()}")
+        self.track_masks = track_ids[:, None] == np.arange(num_tracks)[None, :]
+
+    def _depths(self, physics: PhysicsState, track_id) -> np.ndarray:
+        """(n, 144) distances; all misses when the observation has no depth (no rays cast).
+        track_id (n,): each env's track, whose own trunks the rays see where the world has
+        per-track obstacles."""
         n = physics.position_m.shape[0]
         if not self.config.uses_depth:
             return np.full((n, 144), -1.0)
         rotation = rotation_matrix_from_quaternion(physics.quaternion)  # (n, 3, 3)
+        trunks = self.world.context.trunks
+        if trunks is not None:
+            directions = np.einsum("nij,rj->nri", rotation, self.world.context.ray_directions_body)
+            depths, _, _ = cast_trunk_rays(trunks, track_id, physics.position_m, directions,
+                                           self.config.depth_max_range_m)
+            return depths
         # The caster turns the body-frame directions itself (per env, inside its threads).
         return self.physics.cast_body(physics.position_m, rotation,
                                       self.world.context.ray_directions_body)
@@ -246,15 +271,17 @@ class CpuTaskRunner:
         ids = np.asarray(ids, dtype=np.int64)
         draws = [draw_reset_uniforms(self.rngs[i], 1) for i in ids]
         uniforms = ResetUniforms(*(np.concatenate(parts) for parts in zip(*draws)))
-        store = type(self.checkpoints)(*(field[ids] for field in self.checkpoints))
+        rows = np.zeros_like(ids) if self.world.fixed_checkpoints else ids
+        store = type(self.checkpoints)(*(field[rows] for field in self.checkpoints))
         world = self.world
-        start = sample_episode_starts(world.bank, store, uniforms, world.enabled_tracks,
+        enabled = world.enabled_tracks if self.track_masks is None else self.track_masks[ids]
+        start = sample_episode_starts(world.bank, store, uniforms, enabled,
                                       self.config.reset_probability, world.hover_rotor_speed_radps,
                                       world.drag_low, world.drag_high)
         self.physics.write_start(ids, start)
         start_physics = PhysicsState(start.position_m, start.quaternion, start.velocity_mps,
                                      start.body_rates_radps, start.rotor_speeds_radps)
-        depths = self._depths(start_physics)
+        depths = self._depths(start_physics, start.track_id)
         state, observation = begin_episodes(self.config, world.context, start, depths,
                                             self.speed_limit_mps, nthread=self.nthread)
         if self.state is None:
@@ -271,14 +298,16 @@ class CpuTaskRunner:
         commands = normalized_to_ctbr(actions, self.world.platform)
         ok = self.physics.step(commands)
         physics = self.physics.read()
-        depths = self._depths(physics)
+        depths = self._depths(physics, self.state.track_id)
         store_uniform = np.array([rng.random() for rng in self.rngs])
         # The runner keeps only the returned store, so its rows are written in place.
+        store = None if self.world.fixed_checkpoints else self.checkpoints
         result = task_step(self.config, self.world.context, self.state, physics, depths,
-                           self.checkpoints, store_uniform, xp=np, physics_ok=ok,
+                           store, store_uniform, xp=np, physics_ok=ok,
                            nthread=self.nthread, checkpoints_in_place=True)
         self.state = result.state
-        self.checkpoints = result.checkpoints
+        if store is not None:
+            self.checkpoints = result.checkpoints
         self.physics_state = physics
         return result
 
@@ -308,19 +337,22 @@ class MjQuadEnv(gymnasium.Env):
 
     tracks: track names or paths (one scene); config: TaskConfig; render_mode: None or
     "rgb_array"; render_camera: "chase" (behind and above the drone) or "onboard" (the depth
-    camera's view); render_width/height: pixels.
+    camera's view); render_width/height: pixels; world: a TaskWorld to fly instead of loading
+    `tracks` (config and platform are then the world's), e.g. procedural forests
+    (mjquad.task.forest_random).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
 
     def __init__(self, tracks: Sequence[str], config: TaskConfig | None = None,
                  render_mode: str | None = None, render_camera: str = "chase",
-                 render_width: int = 640, render_height: int = 480, platform=None):
+                 render_width: int = 640, render_height: int = 480, platform=None,
+                 world: TaskWorld | None = None):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if render_camera not in RENDER_CAMERAS:
             raise ValueError(f"render_camera must be one of {RENDER_CAMERAS}, got {render_camera!r}")
-        self.world = load_task_world(tracks, config, platform)
+        self.world = world if world is not None else load_task_world(tracks, config, platform)
         self.config = self.world.config
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self.config.control_dt_s)))
         self.model = cpu_model(self.world)
@@ -403,16 +435,17 @@ class MjQuadEnv(gymnasium.Env):
 class MjQuadVectorEnv(VectorEnv):
     """N environments of the task on a mujoco.batch thread pool, autoreset in the same step.
 
-    tracks, config: as MjQuadEnv; num_envs: N; nthread: worker threads (0: all CPUs).
+    tracks, config, world: as MjQuadEnv; num_envs: N; nthread: worker threads (0: all CPUs).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, tracks: Sequence[str], num_envs: int, config: TaskConfig | None = None,
-                 nthread: int = 0, platform=None, render_mode=None):
+                 nthread: int = 0, platform=None, render_mode=None,
+                 world: TaskWorld | None = None):
         if render_mode is not None:
             raise ValueError("the vector env does not render; use MjQuadEnv(render_mode='rgb_array')")
-        self.world = load_task_world(tracks, config, platform)
+        self.world = world if world is not None else load_task_world(tracks, config, platform)
         self.config = self.world.config
         self.num_envs = int(num_envs)
         self.model = cpu_model(self.world)

@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 
 from mjquad.quad.controller import rotor_thrust
-from mjquad.sdf.grid import sdf_value
+from mjquad.task.step import context_sdf
 from mjquad.task.reward import REWARD_TERMS
 
 # Why a run ended, in the order the termination flags are checked.
@@ -87,15 +87,14 @@ def fly(env, pilot, track, seed: int = 0,
     physics = env.physics.read()
     config, context = world.config, world.context
 
-    def sample(state, passed):
+    def sample(state, task_state):
         return dict(position=state.position_m, velocity=state.velocity_mps,
                     quaternion=state.quaternion, rates=state.body_rates_radps,
                     thrust=rotor_thrust(state.rotor_speeds_radps, world.platform).sum(axis=-1),
-                    sdf=sdf_value(context.sdf_values, context.sdf_origin_m,
-                                  context.sdf_spacing_m, state.position_m, np),
-                    passed=np.asarray(passed))
+                    sdf=context_sdf(context, task_state.track_id, state.position_m, np),
+                    passed=np.asarray(task_state.next_waypoint))
 
-    samples = [sample(physics, runner.state.next_waypoint)]
+    samples = [sample(physics, runner.state)]
     actions, rewards, terms = [], [], {name: [] for name in REWARD_TERMS}
     end_step = np.full(num_envs, -1)
     outcome = np.full(num_envs, "timeout", dtype=object)
@@ -109,7 +108,7 @@ def fly(env, pilot, track, seed: int = 0,
         step += 1
         physics = runner.physics_state
         observation = result.observation
-        samples.append(sample(physics, result.state.next_waypoint))
+        samples.append(sample(physics, result.state))
         actions.append(action)
         rewards.append(np.asarray(result.reward))
         for name in REWARD_TERMS:

@@ -14,6 +14,7 @@ from mjquad.scene.mjcf import SceneDescription
 from mjquad.scene.obstacle_course import ObstacleCourseParams, generate_obstacle_course
 from mjquad.scene.office import OfficeParams, generate_office
 from mjquad.scene.racing import RacingParams, generate_racing
+from mjquad.scene.random_forest import ForestDistribution, patch_scene
 
 # family name -> (parameter dataclass, generator)
 FAMILIES = {
@@ -21,6 +22,7 @@ FAMILIES = {
     "office": (OfficeParams, generate_office),
     "racing": (RacingParams, generate_racing),
     "obstacle_course": (ObstacleCourseParams, generate_obstacle_course),
+    "forest_random": (ForestDistribution, patch_scene),
 }
 
 # Shipped instance name -> (family, parameters).
@@ -29,6 +31,7 @@ SHIPPED = {
     "office": ("office", OfficeParams(seed=1)),
     "racing": ("racing", RacingParams(seed=2)),
     "obstacle_course": ("obstacle_course", ObstacleCourseParams(seed=4)),
+    "forest_random": ("forest_random", ForestDistribution()),
 }
 
 
@@ -40,6 +43,9 @@ def generate(family: str, name: str | None = None, seed: int | None = None,
     params_class, generator = FAMILIES[family]
     params = params if params is not None else params_class()
     if seed is not None:
+        if not hasattr(params, "seed"):
+            raise ValueError(f"scene family '{family}' takes no seed (its variants are seeded "
+                             "per episode, see mjquad.scene.random_forest)")
         params = replace(params, seed=seed)
     return generator(params, name=name or family)
 

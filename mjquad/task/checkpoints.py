@@ -150,12 +150,15 @@ def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store
 
 
 def pick_enabled(enabled, uniform, xp=np):
-    """Index of the k-th True entry of enabled (T,), k = floor(uniform * count). (N,) int32."""
+    """Index of the k-th True entry of enabled, k = floor(uniform * count). (N,) int32.
+
+    enabled: (T,) bool, the same for every environment, or (N, T), one mask per environment."""
     enabled = xp.asarray(enabled)
-    count = xp.sum(enabled)
+    count = xp.sum(enabled, axis=-1)  # () or (N,)
     k = xp.minimum(xp.floor(uniform * count), count - 1)  # (N,)
-    running = xp.cumsum(enabled)  # (T,)
-    return xp.argmax(running[None, :] > k[:, None], axis=-1).astype(xp.int32)
+    running = xp.cumsum(enabled, axis=-1)  # (T,) or (N, T)
+    running = running[None, :] if running.ndim == 1 else running
+    return xp.argmax(running > k[:, None], axis=-1).astype(xp.int32)
 
 
 def sample_episode_starts(bank: TrackBank, store: CheckpointStore, uniforms: ResetUniforms,
@@ -164,7 +167,8 @@ def sample_episode_starts(bank: TrackBank, store: CheckpointStore, uniforms: Res
                           xp=np) -> EpisodeStart:
     """Draw each environment's track and initial state.
 
-    enabled_tracks: bool (T,), the train or eval set (at least one True); reset_probability: chance
+    enabled_tracks: bool (T,), the train or eval set (at least one True), or (N, T) per
+    environment; reset_probability: chance
     to start from a stored checkpoint; drag_low, drag_high: (3,) N s/m, equal for no randomization.
     """
     num_envs = uniforms.track.shape[0]

@@ -24,6 +24,7 @@ from mjquad.task.checkpoints import (
     record_checkpoints,
 )
 from mjquad.task.config import TaskConfig
+from mjquad.task.obstacles import trunk_set_as, trunks_sdf
 from mjquad.task.observation import (
     build_observation,
     pool_depths,
@@ -67,13 +68,19 @@ class TaskContext(NamedTuple):
     collision_radius_m: object  # () radius of the drone's collision sphere
     bounds_lo_m: object  # (3,) lower corner of the flight box
     bounds_hi_m: object  # (3,) upper corner of the flight box
+    # Per-track obstacles (mjquad.task.obstacles.TrunkSet) where every track has its own (the
+    # procedural forests); None: the scene's obstacles, the same for every track, in the grid.
+    trunks: object = None
 
 
 def context_as(context: TaskContext, xp) -> TaskContext:
     """The same context with every array converted by xp.asarray (e.g. for jax.numpy)."""
     from mjquad.task.tracks import bank_as
 
-    return TaskContext(bank_as(context.bank, xp), *(xp.asarray(value) for value in context[1:]))
+    arrays = {name: xp.asarray(value) for name, value in context._asdict().items()
+              if name not in ("bank", "trunks")}
+    trunks = None if context.trunks is None else trunk_set_as(context.trunks, xp)
+    return TaskContext(bank=bank_as(context.bank, xp), trunks=trunks, **arrays)
 
 
 class StepResult(NamedTuple):
@@ -87,7 +94,11 @@ class StepResult(NamedTuple):
     info: dict  # further per-environment diagnostics, each (N,)
 
 
-def _sdf(context: TaskContext, points, xp):
+def context_sdf(context: TaskContext, track_id, points, xp=np):
+    """Signed distance (m) to the obstacles of each environment's track at points (N, ..., 3):
+    the scene's grid, or the track's own trunks (context.trunks). track_id: (N,) int."""
+    if context.trunks is not None:
+        return trunks_sdf(context.trunks, track_id, points, xp)
     return sdf_value(context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, points, xp)
 
 
@@ -96,7 +107,7 @@ def _guidance(config: TaskConfig, context: TaskContext, track_id, position_m, xp
     path = track_path(context.bank, track_id)  # (N, Pmax, ...)
     _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp)
     visible_m = None
-    if xp is np:
+    if xp is np and context.trunks is None:
         visible_m = _furthest_visible_point_compiled(config, context, track_id, position_m,
                                                      arclength_m, nthread)
     if visible_m is None:
@@ -104,7 +115,7 @@ def _guidance(config: TaskConfig, context: TaskContext, track_id, position_m, xp
             path,
             position_m,
             arclength_m,
-            lambda points: _sdf(context, points, xp),
+            lambda points: context_sdf(context, track_id, points, xp),
             visibility_clearance_m(config, context),
             config.visible_point_step_m,
             config.visible_point_max_ahead_m,
@@ -197,6 +208,8 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
     """Advance the task by one control step after the backend's physics substeps.
 
     depths_m: (N, 144) ray distances (m, -1 for no hit) cast at the new state;
+    checkpoints: the store, or None where it records nothing (starts then come from the
+    initial hover states only, see TaskWorld.fixed_checkpoints);
     store_uniform: (N,) uniforms in [0, 1) for the checkpoint store draw;
     physics_ok: optional bool (N,), False where the engine reported a failure (treated as a
     non-finite state).
@@ -228,7 +241,7 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
         finite = finite & physics_ok
     termination = termination_flags(
         position_m=physics.position_m,
-        sdf_at_position_m=_sdf(context, physics.position_m, xp),
+        sdf_at_position_m=context_sdf(context, track_id, physics.position_m, xp),
         collision_radius_m=context.collision_radius_m,
         distance_to_path_m=distance_m,
         d_gp_max_m=config.d_gp_max_m,
@@ -276,11 +289,13 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
         config.reduced_penalty_steps, config.reduced_penalty_factor, xp)
 
     checkpoint_index = passed_checkpoint(bank, track_id, state.prev_arclength_m, arclength_m, xp)
-    checkpoints = record_checkpoints(
-        checkpoints, track_id, checkpoint_index, store_uniform,
-        config.checkpoint_store_probability, xp.logical_not(termination.terminated),
-        physics.position_m, physics.quaternion, physics.velocity_mps, physics.body_rates_radps,
-        physics.rotor_speeds_radps, next_waypoint, xp, in_place=checkpoints_in_place)
+    if checkpoints is not None:
+        checkpoints = record_checkpoints(
+            checkpoints, track_id, checkpoint_index, store_uniform,
+            config.checkpoint_store_probability, xp.logical_not(termination.terminated),
+            physics.position_m, physics.quaternion, physics.velocity_mps,
+            physics.body_rates_radps, physics.rotor_speeds_radps, next_waypoint, xp,
+            in_place=checkpoints_in_place)
 
     new_state = TaskState(
         track_id=track_id,

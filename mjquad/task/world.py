@@ -38,6 +38,11 @@ class TaskWorld:
     hover_rotor_speed_radps: float
     drag_low: np.ndarray  # (3,) N s/m
     drag_high: np.ndarray  # (3,) N s/m
+    # Checkpoint starts are the initial hovers on the guiding paths and the store records
+    # nothing: set where every episode flies a new variant (the procedural forests), so a state
+    # stored in one would not be flown again, and a store per environment and variant would not
+    # fit in memory.
+    fixed_checkpoints: bool = False
 
 
 def enabled_track_mask(bank: TrackBank, eval_mode: bool) -> np.ndarray:
@@ -53,13 +58,22 @@ def enabled_track_mask(bank: TrackBank, eval_mode: bool) -> np.ndarray:
 def load_task_world(track_names: Sequence[str], config: TaskConfig | None = None,
                     platform: Platform | None = None) -> TaskWorld:
     """Load tracks (names or paths, one scene), their scene and SDF, and stack the tracks."""
-    config = config if config is not None else default_task_config()
-    platform = platform if platform is not None else load_platform()
     tracks = [load_track(name) for name in track_names]
     scenes = sorted({str(track.scene) for track in tracks})
     if len(scenes) != 1:
         raise TrackBankError(f"tracks {list(track_names)} must share one scene, got {scenes}")
-    scene = load_scene(scenes[0])
+    return build_task_world(load_scene(scenes[0]), tracks, config, platform)
+
+
+def build_task_world(scene: Scene, tracks: Sequence, config: TaskConfig | None = None,
+                     platform: Platform | None = None, trunks=None) -> TaskWorld:
+    """A world from a loaded scene and parsed tracks (mjquad.track.Track) of it.
+
+    trunks: per-track obstacles (mjquad.task.obstacles.TrunkSet, one row per track) on top of
+    the scene's; with them the checkpoint store records nothing (TaskWorld.fixed_checkpoints).
+    """
+    config = config if config is not None else default_task_config()
+    platform = platform if platform is not None else load_platform()
     bank = build_track_bank(tracks, config.checkpoint_spacing_m)
     camera = DepthCameraConfig(fovy_deg=config.depth_fov_deg, pitch_deg=config.depth_pitch_deg,
                                max_range_m=config.depth_max_range_m)
@@ -72,6 +86,7 @@ def load_task_world(track_names: Sequence[str], config: TaskConfig | None = None
         collision_radius_m=np.asarray(platform.collision_radius_m),
         bounds_lo_m=np.asarray(scene.flight_bounds_lo, dtype=np.float64),
         bounds_hi_m=np.asarray(scene.flight_bounds_hi, dtype=np.float64),
+        trunks=trunks,
     )
     drag_low, drag_high = drag_range(platform, config.randomize_drag)
     return TaskWorld(
@@ -86,6 +101,7 @@ def load_task_world(track_names: Sequence[str], config: TaskConfig | None = None
         hover_rotor_speed_radps=float(platform.hover_rotor_speed_rad_s),
         drag_low=drag_low,
         drag_high=drag_high,
+        fixed_checkpoints=trunks is not None,
     )
 
 

@@ -1,0 +1,139 @@
+"""Generalization: fly pilots in procedural forests and on tracks they were not trained on.
+
+`evaluate_unseen_forests` draws `num_forests` forest-and-track variants from held-out seeds
+(mjquad.task.forest_random.HELD_OUT_FIRST_SEED on: no training bank of the default size reaches
+them) and flies `runs` episodes on each from its start, all forests at once in one CPU vector
+environment whose environment i is pinned to its variant. Every run counts once; the summary's
+`waypoint_count` is the mean count over the forests (they have 2 to 6 waypoints each).
+
+`generalization_table` puts several pilots side by side: one row per pilot (e.g. one policy
+snapshot per speed-curriculum stage) with success rate, mean speed and the share of waypoints
+passed, on the unseen forests and on any named tracks (the forest set's eval tracks, other
+scenes as unknown environments).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjquad.evaluation.evaluate import Evaluation, evaluate
+from mjquad.evaluation.metrics import RunResult, run_results, summarize
+from mjquad.evaluation.pilots import Pilot, evaluation_config, load_pilot
+from mjquad.evaluation.rollout import fly
+from mjquad.scene.random_forest import ForestDistribution, sample_forest_variants
+from mjquad.task.config import TaskConfig
+from mjquad.task.forest_random import HELD_OUT_FIRST_SEED, variants_world
+
+
+def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: int = 1,
+                            first_seed: int = HELD_OUT_FIRST_SEED, seed: int = 0,
+                            config: TaskConfig | None = None,
+                            distribution: ForestDistribution = ForestDistribution(),
+                            nthread: int = 0, processes: int | None = None) -> Evaluation:
+    """`runs` episodes on each of the forests of seeds first_seed .. + num_forests - 1.
+
+    Run r of forest f is environment f * runs + r, seeded seed + f * runs + r (its drag draw);
+    the RunResults' waypoint_count is that forest's. Deterministic for the seeds.
+    """
+    from mjquad.backends.mujoco_cpu import MjQuadVectorEnv
+
+    if num_forests < 1 or runs < 1:
+        raise ValueError(f"num_forests and runs must be >= 1, got {num_forests} and {runs}")
+    pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
+    seeds = range(int(first_seed), int(first_seed) + int(num_forests))
+    variants = sample_forest_variants(seeds, distribution, processes)
+    world = variants_world(variants, evaluation_config(pilot, config), distribution=distribution)
+    forest_of_env = np.repeat(np.arange(num_forests), runs)
+    env = MjQuadVectorEnv((), len(forest_of_env), nthread=nthread, world=world)
+    try:
+        env.runner.pin_tracks(forest_of_env)
+        log = fly(env, pilot, variants[0].track, seed=seed)
+    finally:
+        env.close()
+    counts = np.asarray(world.bank.waypoint_count)[forest_of_env]
+    results = [dataclasses.replace(result, waypoint_count=int(count))
+               for result, count in zip(run_results(log), counts)]
+    name = f"forest_random[{first_seed}:{first_seed + num_forests}]"
+    summary = summarize(results, name, pilot.name, seed)
+    summary = dataclasses.replace(summary, waypoint_count=float(np.mean(counts)))
+    return Evaluation(summary, results, log)
+
+
+@dataclass(frozen=True)
+class GeneralizationRow:
+    """One pilot on one evaluation set."""
+
+    pilot: str
+    trained_speed_limit_mps: float | None  # v_max of the curriculum stage it was exported in
+    evaluation_set: str
+    runs: int
+    success_rate: float
+    mean_speed_mps: float  # over all runs
+    mean_speed_success_mps: float | None  # over the successful runs
+    waypoint_share: float  # waypoints passed / waypoints, over all runs
+    mean_time_s: float | None
+
+
+def _row(pilot_name, speed_limit, set_name, results: list[RunResult]) -> GeneralizationRow:
+    success = [r for r in results if r.success]
+    return GeneralizationRow(
+        pilot=pilot_name, trained_speed_limit_mps=speed_limit, evaluation_set=set_name,
+        runs=len(results), success_rate=float(np.mean([r.success for r in results])),
+        mean_speed_mps=float(np.mean([r.mean_speed_mps for r in results])),
+        mean_speed_success_mps=(float(np.mean([r.mean_speed_mps for r in success]))
+                                if success else None),
+        waypoint_share=float(np.sum([r.waypoints_passed for r in results])
+                             / np.sum([r.waypoint_count for r in results])),
+        mean_time_s=float(np.mean([r.flight_time_s for r in success])) if success else None)
+
+
+def trained_speed_limit(pilot: Pilot) -> float | None:
+    """v_max (m/s) of the speed curriculum at the training progress a policy was exported at
+    (the speed limit it last trained with), when its file records both; None otherwise."""
+    policy = getattr(pilot, "policy", None)
+    if policy is None:
+        return None
+    progress = policy.metadata.get("training_progress")
+    schedule = policy.env_config.get("speed_limit_schedule")
+    if progress is None or not schedule:
+        return None
+    reached = [value for start, value in schedule if start <= float(progress)]
+    return float(reached[-1] if reached else schedule[0][1])
+
+
+def generalization_table(pilots, num_forests: int = 100, forest_runs: int = 1, tracks=(),
+                         track_runs: int = 10, seed: int = 0, nthread: int = 0,
+                         processes: int | None = None) -> list[GeneralizationRow]:
+    """Rows for every pilot (spec or Pilot): the unseen forests first, then each track."""
+    rows = []
+    for spec in pilots:
+        pilot = load_pilot(spec) if isinstance(spec, str) else spec
+        limit = trained_speed_limit(pilot)
+        unseen = evaluate_unseen_forests(pilot, num_forests, forest_runs, seed=seed,
+                                         nthread=nthread, processes=processes)
+        rows.append(_row(pilot.name, limit, unseen.summary.track, unseen.runs))
+        for track in tracks:
+            flown = evaluate(pilot, track, runs=track_runs, seed=seed, nthread=nthread)
+            rows.append(_row(pilot.name, limit, str(track), flown.runs))
+    return rows
+
+
+def _fmt(value, pattern: str) -> str:
+    return "–" if value is None else pattern.format(value)
+
+
+def markdown_rows(rows: list[GeneralizationRow]) -> str:
+    header = ("| pilot | trained v_max [m/s] | evaluated on | runs | success | mean speed [m/s] "
+              "| mean speed, successful [m/s] | waypoints passed | mean time [s] |")
+    rule = "|" + "|".join(" --- " for _ in range(9)) + "|"
+    lines = [header, rule]
+    for row in rows:
+        lines.append(
+            f"| {row.pilot} | {_fmt(row.trained_speed_limit_mps, '{:g}')} | {row.evaluation_set} "
+            f"| {row.runs} | {row.success_rate:.0%} | {row.mean_speed_mps:.2f} "
+            f"| {_fmt(row.mean_speed_success_mps, '{:.2f}')} | {row.waypoint_share:.0%} "
+            f"| {_fmt(row.mean_time_s, '{:.2f}')} |")
+    return "\n".join(lines) + "\n"
