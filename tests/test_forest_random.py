@@ -40,6 +40,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 import mjquad  # noqa: F401  (loads the CTBR plugin)
+from scripted_flight import velocity_action
 from mjquad.backends.mjx import TRUNK_CANDIDATES, MjxQuadEnv
 from mjquad.backends.mjx import make_env as make_mjx_env
 from mjquad.backends.mjx_rays import BOUND_MARGIN_M
@@ -357,18 +358,8 @@ SPEED_MPS = 6.0
 
 
 def scripted_action(obs, direction):
-    """Fly along `direction` (unit, world) at SPEED_MPS: a velocity loop on the CTBR action
-    (as in tests/test_parity_cpu_mjx.py)."""
-    velocity, rotation = obs[0:3], obs[3:12].reshape(3, 3)
-    accel = 4.0 * (SPEED_MPS * direction - velocity) + np.array([0.0, 0.0, PLATFORM.gravity_m_s2])
-    thrust_n = PLATFORM.mass_kg * float(accel @ rotation[:, 2])
-    rates = 8.0 * rotation.T @ np.cross(rotation[:, 2], accel / np.linalg.norm(accel))
-    heading_error = np.arctan2(direction[1], direction[0]) - np.arctan2(rotation[1, 0],
-                                                                        rotation[0, 0])
-    rates[2] = 2.0 * np.angle(np.exp(1j * heading_error))
-    action = np.concatenate([[2.0 * thrust_n / PLATFORM.collective_thrust_max_n - 1.0],
-                             rates / np.asarray(PLATFORM.body_rate_max_rad_s)])
-    return np.clip(action, -1.0, 1.0)
+    """Fly along `direction` (unit, world) at SPEED_MPS (tests/scripted_flight.py)."""
+    return velocity_action(obs, direction, SPEED_MPS, PLATFORM)
 
 
 def test_cpu_env_over_variants_keeps_a_fixed_checkpoint_store():

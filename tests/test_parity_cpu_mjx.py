@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 import mjquad  # noqa: F401  (loads the CTBR plugin)
+from scripted_flight import velocity_action
 from mjquad.backends.mjx import make_env as make_mjx_env
 from mjquad.envs import make_env as make_cpu_env
 from mjquad.quad.params import load_platform
@@ -48,17 +49,8 @@ REWARD_RTOL = 1e-3
 
 
 def scripted_action(obs, direction):
-    """Fly along `direction` (unit, world) at SPEED_MPS: a velocity loop on the CTBR action."""
-    velocity, rotation = obs[0:3], obs[3:12].reshape(3, 3)
-    accel = 4.0 * (SPEED_MPS * direction - velocity) + np.array([0.0, 0.0, PLATFORM.gravity_m_s2])
-    thrust_n = PLATFORM.mass_kg * float(accel @ rotation[:, 2])
-    rates = 8.0 * rotation.T @ np.cross(rotation[:, 2], accel / np.linalg.norm(accel))
-    heading_error = np.arctan2(direction[1], direction[0]) - np.arctan2(rotation[1, 0],
-                                                                        rotation[0, 0])
-    rates[2] = 2.0 * np.angle(np.exp(1j * heading_error))
-    action = np.concatenate([[2.0 * thrust_n / PLATFORM.collective_thrust_max_n - 1.0],
-                             rates / np.asarray(PLATFORM.body_rate_max_rad_s)])
-    return np.clip(action, -1.0, 1.0)
+    """Fly along `direction` (unit, world) at SPEED_MPS (tests/scripted_flight.py)."""
+    return velocity_action(obs, direction, SPEED_MPS, PLATFORM)
 
 
 def cpu_rollout():

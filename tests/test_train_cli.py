@@ -49,3 +49,29 @@ def test_bad_file_names_the_file(tmp_path):
     bad.write_text("- 1\n- 2\n")
     with pytest.raises(ConfigError, match=r"bad\.yaml: expected a mapping"):
         resolve_config("jax", bad, [])
+
+
+def test_export_every_writes_a_policy_per_multiple_with_its_training_progress(tmp_path):
+    """--export-every 64 on a 256-step run (64 env steps per update): snapshots at 64, 128, 192
+    and 256 steps, each recording the fraction of training done (for the speed limit it was
+    trained with), and the final policy too."""
+    from mjquad.policy import Policy
+    from mjquad_train.cli import main
+
+    status = main(["--trainer", "jax", "--env", "PointReach-v0", "--set", "num_envs=8", "--set", "num_steps=8",
+                   "--set", "num_minibatches=2", "--set", "update_epochs=1", "--set", "policy_hidden=[8,8]",
+                   "--set", "value_hidden=[8,8]", "--set", "updates_per_chunk=1", "--total-steps", "256",
+                   "--export-every", "64", "--eval-every", "0", "--no-tensorboard", "--no-progress",
+                   "--runs-dir", str(tmp_path)])
+    assert status == 0
+    (run_dir,) = tmp_path.iterdir()
+    names = sorted(path.name for path in (run_dir / "policies").iterdir())
+    assert names == ["step_128.npz", "step_192.npz", "step_256.npz", "step_64.npz"]
+    for steps in (64, 128, 192, 256):
+        policy = Policy.load(run_dir / "policies" / f"step_{steps}.npz")
+        assert policy.metadata["env_steps"] == steps
+        assert policy.metadata["training_progress"] == steps / 256
+    assert Policy.load(run_dir / "policy.npz").metadata["training_progress"] == 1.0
+    assert main(["--trainer", "jax", "--env", "PointReach-v0", "--export-every", "-1",
+                 "--runs-dir", str(tmp_path / "refused")]) == 2
+    assert not (tmp_path / "refused").exists()  # refused before a run folder is made

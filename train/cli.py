@@ -95,8 +95,6 @@ class _Snapshots:
     """--export-every: a policy file each time training passes another multiple of `every` env steps."""
 
     def __init__(self, folder: Path, every: int, start_steps: int):
-        if every < 0:
-            raise ConfigError(f"--export-every must be >= 0, got {every}")
         self.folder, self.every = folder, int(every)
         self.last_multiple = start_steps // every if every else 0
 
@@ -248,6 +246,8 @@ def run(args) -> int:
             return 0
         if args.env_kwargs and args.env == TOY_ENV_ID:
             raise ConfigError(f"--tracks/--env-set: {TOY_ENV_ID} takes no env options")
+        if args.export_every < 0:
+            raise ConfigError(f"--export-every must be >= 0, got {args.export_every}")
         if run_dir is None:
             run_dir = _new_run_dir(args, config)
         if args.trainer == "jax":

@@ -10,7 +10,9 @@ order of operations as the CPU backend (mjquad.backends.mujoco_cpu):
      controller output as motor ctrl, drag as xfrc_applied, one RK4 mjx.step each)
   -> the 144 depth rays cast once from the body origin (the drone body excluded): by
      mjquad.backends.mjx_rays (analytic, the nearest geoms only) when the scene's hittable geoms
-     are planes, spheres, capsules and boxes, else by mjx.ray against every geom (a warning says so)
+     are planes, spheres, capsules and boxes, else by mjx.ray against every geom (a warning says
+     so); in a world with per-track trunks (MjQuad-ForestRandom-v0) by
+     mjquad.backends.trunk_rays against the current track's trunks
   -> task_step -> auto-reset of a finished episode in the same step.
 
 The auto-reset casts no rays: under vmap every environment would pay for them at every step.

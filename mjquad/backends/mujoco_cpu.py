@@ -12,7 +12,9 @@ at every substep), and so are contacts (obstacles have none: collisions come fro
 
 The rays go to mjquad.backends.static_rays (C; the obstacles' bounds computed once, MuJoCo's own
 ray-geom functions): a distance within the depth range equals mj_ray's exactly, and a hit beyond
-the range reads -1 like a miss (the task maps both to the range).
+the range reads -1 like a miss (the task maps both to the range). In a world with per-track
+trunks (MjQuad-ForestRandom-v0: every track its own forest) they go to
+mjquad.backends.trunk_rays (NumPy, the same functions) against each env's current track.
 
 `MjQuadEnv` steps one mujoco.MjData with mj_step. `MjQuadVectorEnv` steps N simulations of the
 drone-only physics_model on a mujoco.batch.Batch thread pool (GIL released) with Batch.step,
