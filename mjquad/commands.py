@@ -14,6 +14,7 @@ P is a policy .npz file or a baseline name ("polynomial"). Rendering needs an Op
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -79,7 +80,8 @@ def run_generalize(args) -> int:
     from mjquad.evaluation.generalize import generalization_table, markdown_rows
 
     rows = generalization_table(args.policy, args.forests, args.forest_runs, args.tracks,
-                                args.track_runs, seed=args.seed, nthread=args.threads)
+                                args.track_runs, seed=args.seed, nthread=args.threads,
+                                processes=os.cpu_count())
     table = markdown_rows(rows)
     print(table, end="")
     if args.out is not None:

@@ -16,7 +16,8 @@ batched CPU environment). `track` is a shipped track name of the ID's scene or a
   MjQuad-ForestRandom-v0    procedural forests (mjquad.scene.random_forest): each reset samples
                             one of `num_variants` forest-and-track variants (default 1024, seeds
                             `first_seed`.. on, default 0), each with its own trunks, track and
-                            planned guiding path (mjquad.task.forest_random)
+                            planned guiding path (mjquad.task.forest_random); drawn once per
+                            machine and cached, `processes=N` draws over N worker processes
 
 Version history (bump the version whenever dynamics, observation or reward change):
   v0  first release: CTBR actions at 100 Hz with 5 RK4 substeps of 2 ms, the 34-d observation of
@@ -126,24 +127,30 @@ def make_multi_vector_env(num_envs: int, family: str = "ForestMulti", **kwargs):
 
 
 def random_world(family: str, num_variants: int | None = None, first_seed: int = 0,
-                 config: TaskConfig | None = None, **task_overrides):
-    """The TaskWorld of a procedural family (RANDOM_FAMILIES), for either backend."""
+                 config: TaskConfig | None = None, processes: int | None = None,
+                 **task_overrides):
+    """The TaskWorld of a procedural family (RANDOM_FAMILIES), for either backend.
+
+    Variants are drawn once per machine and cached (mjquad.scene.random_forest.cache_dir);
+    processes > 1 draws the missing ones over that many spawned worker processes (a script
+    must then guard its top level with `if __name__ == "__main__":`)."""
     from mjquad.task.forest_random import DEFAULT_NUM_VARIANTS
 
     module_name, function_name = RANDOM_FAMILIES[family].split(":")
     build = getattr(importlib.import_module(module_name), function_name)
     count = DEFAULT_NUM_VARIANTS if num_variants is None else int(num_variants)
-    return build(count, int(first_seed), _task_config(config, task_overrides))
+    return build(count, int(first_seed), _task_config(config, task_overrides),
+                 processes=processes)
 
 
 def make_random_env(family: str = "ForestRandom", num_variants: int | None = None,
                     first_seed: int = 0, config: TaskConfig | None = None, render_mode=None,
                     render_camera: str = "chase", render_width: int = 640,
-                    render_height: int = 480, **task_overrides):
+                    render_height: int = 480, processes: int | None = None, **task_overrides):
     """One MuJoCo CPU environment over the variants of a procedural family."""
     from mjquad.backends.mujoco_cpu import MjQuadEnv
 
-    world = random_world(family, num_variants, first_seed, config, **task_overrides)
+    world = random_world(family, num_variants, first_seed, config, processes, **task_overrides)
     return MjQuadEnv((), render_mode=render_mode, render_camera=render_camera,
                      render_width=render_width, render_height=render_height, world=world)
 
@@ -151,11 +158,11 @@ def make_random_env(family: str = "ForestRandom", num_variants: int | None = Non
 def make_random_vector_env(num_envs: int, family: str = "ForestRandom",
                            num_variants: int | None = None, first_seed: int = 0,
                            config: TaskConfig | None = None, nthread: int = 0, render_mode=None,
-                           **task_overrides):
+                           processes: int | None = None, **task_overrides):
     """A batched MuJoCo CPU environment over the variants of a procedural family."""
     from mjquad.backends.mujoco_cpu import MjQuadVectorEnv
 
-    world = random_world(family, num_variants, first_seed, config, **task_overrides)
+    world = random_world(family, num_variants, first_seed, config, processes, **task_overrides)
     return MjQuadVectorEnv((), num_envs, nthread=nthread, render_mode=render_mode, world=world)
 
 

@@ -646,3 +646,27 @@ def test_trained_speed_limit(tmp_path):
     assert trained_speed_limit(PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE}, {}))) is None
     assert trained_speed_limit(PolicyPilot(_policy({}, {"training_progress": 0.6}))) is None
     assert trained_speed_limit(HoverPilot()) is None
+
+
+def test_the_cache_returns_the_drawn_variant_and_redraws_a_damaged_file():
+    from mjquad.scene.random_forest import cache_dir, cached_forest_variant
+
+    seed = 4321
+    fresh = sample_forest_variant(seed)
+    path = cache_dir() / f"{seed}.npz"
+    path.unlink(missing_ok=True)
+    first = cached_forest_variant(seed)  # draws and writes
+    assert path.is_file()
+    again = cached_forest_variant(seed)  # reads
+    for variant in (first, again):
+        np.testing.assert_array_equal(variant.trunk_xy_m, fresh.trunk_xy_m)
+        np.testing.assert_array_equal(variant.trunk_radius_m, fresh.trunk_radius_m)
+        np.testing.assert_array_equal(variant.track.guiding_path, fresh.track.guiding_path)
+        np.testing.assert_array_equal(variant.track.waypoint_positions,
+                                      fresh.track.waypoint_positions)
+        assert variant.track.start_yaw_rad == fresh.track.start_yaw_rad
+        assert variant.track.name == fresh.track.name == f"forest_random_{seed}"
+    path.write_bytes(b"not an npz file")
+    redrawn = cached_forest_variant(seed)
+    np.testing.assert_array_equal(redrawn.trunk_xy_m, fresh.trunk_xy_m)
+    np.testing.assert_array_equal(np.load(path)["trunk_xy_m"], fresh.trunk_xy_m)  # replaced

@@ -490,12 +490,13 @@ def _config(config: TaskConfig | None, overrides: dict) -> TaskConfig:
 
 def make_env(env_id: str, track=None, tracks=None, config: TaskConfig | None = None,
              platform=None, num_variants: int | None = None, first_seed: int = 0,
-             **task_overrides) -> MjxQuadEnv:
+             processes: int | None = None, **task_overrides) -> MjxQuadEnv:
     """The functional MJX env of a Gymnasium ID (see mjquad.envs): `track` picks a track of the
     ID's scene (a name or a .yaml path), `tracks` several; other keywords override TaskConfig
     fields (e.g. eval_mode=True). MjQuad-ForestMulti-v0 samples the 5 train-enabled
     forest_gen tracks per reset, or the 2 eval-enabled ones with eval_mode=True.
-    MjQuad-ForestRandom-v0 samples one of num_variants procedural forests (seeds first_seed..)."""
+    MjQuad-ForestRandom-v0 samples one of num_variants procedural forests (seeds first_seed..;
+    processes: see mjquad.envs.random_world)."""
     family = env_id.removeprefix("MjQuad-").removesuffix(f"-{VERSION}")
     if env_id not in env_ids():
         raise UnknownEnvIdError(f"unknown env id '{env_id}'; available: {', '.join(env_ids())}")
@@ -503,7 +504,8 @@ def make_env(env_id: str, track=None, tracks=None, config: TaskConfig | None = N
         if track is not None or tracks is not None:
             raise ValueError(f"{env_id} draws its own tracks; it takes num_variants and "
                              f"first_seed, not track={track!r} / tracks={tracks!r}")
-        world = random_world(family, num_variants, first_seed, config, **task_overrides)
+        world = random_world(family, num_variants, first_seed, config, processes,
+                             **task_overrides)
         return MjxQuadEnv((), platform=platform, world=world)
     if family in MULTI_TRACK_PREFIX:
         scene, prefix = MULTI_TRACK_PREFIX[family]

@@ -17,8 +17,10 @@ depth rays on both backends (mjquad.task.obstacles).
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
+import zipfile
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from dataclasses import dataclass, replace
@@ -41,6 +43,8 @@ SCENE_NAME = "forest_random"
 _MAX_REDRAWS = 20
 # Fewer seeds than this are drawn in the calling process (a pool costs more to start).
 _POOL_MIN_SEEDS = 32
+# Part of the cache key: raise it whenever the drawing of a variant changes.
+CACHE_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -196,18 +200,77 @@ def sample_forest_variant(seed: int,
                        f"draws (last: {error})")
 
 
+def cache_dir(distribution: ForestDistribution = ForestDistribution()) -> Path:
+    """Where drawn variants are kept: $MJQUAD_CACHE (default ~/.cache/mjquad)/forest_random/<hash
+    of the distribution and of this module's version of the drawing>/."""
+    root = Path(os.environ.get("MJQUAD_CACHE", Path.home() / ".cache" / "mjquad"))
+    key = hashlib.sha256(f"{CACHE_VERSION} {distribution!r}".encode()).hexdigest()[:16]
+    return root / SCENE_NAME / key
+
+
+def _save_variant(path: Path, variant: ForestVariant) -> None:
+    """Write atomically (a temporary file renamed), so a killed writer leaves no half file."""
+    track = variant.track
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_suffix(f".{os.getpid()}.tmp.npz")
+    np.savez(temporary, trunk_xy_m=variant.trunk_xy_m, trunk_radius_m=variant.trunk_radius_m,
+             density_per_m2=variant.density_per_m2, min_gap_m=variant.min_gap_m,
+             start=track.start_position, yaw=track.start_yaw_rad,
+             waypoints=track.waypoint_positions, directions=track.waypoint_directions,
+             tolerances=track.waypoint_tolerances_m, path=track.guiding_path,
+             description=track.description)
+    os.replace(temporary, path)
+
+
+def _load_variant(path: Path, seed: int) -> ForestVariant:
+    with np.load(path) as stored:
+        track = Track(
+            name=f"{SCENE_NAME}_{seed}", file=Path(f"<{SCENE_NAME} seed {seed}>"),
+            scene=SCENE_NAME, start_position=stored["start"], start_yaw_rad=float(stored["yaw"]),
+            start_velocity=np.zeros(3), waypoint_positions=stored["waypoints"],
+            waypoint_directions=stored["directions"], waypoint_tolerances_m=stored["tolerances"],
+            guiding_path=stored["path"], train=True, eval=True,
+            description=str(stored["description"]))
+        return ForestVariant(seed, stored["trunk_xy_m"], stored["trunk_radius_m"], track,
+                             float(stored["density_per_m2"]), float(stored["min_gap_m"]))
+
+
+def cached_forest_variant(seed: int,
+                          distribution: ForestDistribution = ForestDistribution()) -> ForestVariant:
+    """sample_forest_variant through the cache (cache_dir): drawn once per seed and machine. An
+    unreadable cache file is drawn again; an unwritable cache folder only costs the caching."""
+    path = cache_dir(distribution) / f"{int(seed)}.npz"
+    if path.is_file():
+        try:
+            return _load_variant(path, int(seed))
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            pass  # a damaged or foreign file: draw the variant again and replace it
+    variant = sample_forest_variant(seed, distribution)
+    try:
+        _save_variant(path, variant)
+    except OSError:
+        pass
+    return variant
+
+
 def sample_forest_variants(seeds, distribution: ForestDistribution = ForestDistribution(),
                            processes: int | None = None) -> list[ForestVariant]:
-    """The variants of several seeds, in order; over a process pool when there are many
-    (processes: worker count, default all CPUs; 1 draws in this process)."""
+    """The variants of several seeds, in order, through the cache (cached_forest_variant).
+
+    processes: worker processes for the seeds not cached yet (None or 1: this process). The
+    workers are spawned, not forked (the caller may already run JAX's threads, which fork
+    breaks), so a script that asks for them must guard its top level with
+    `if __name__ == "__main__":`, as the `mjquad` command does.
+    """
     seeds = [int(seed) for seed in seeds]
-    workers = (os.cpu_count() or 1) if processes is None else int(processes)
-    if workers <= 1 or len(seeds) < _POOL_MIN_SEEDS:
-        return [sample_forest_variant(seed, distribution) for seed in seeds]
-    # Spawned, not forked, workers: the caller may already run JAX's threads, which fork breaks.
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        return list(pool.map(sample_forest_variant, seeds, [distribution] * len(seeds),
-                             chunksize=max(1, len(seeds) // (4 * workers))))
+    folder = cache_dir(distribution)
+    missing = [seed for seed in seeds if not (folder / f"{seed}.npz").is_file()]
+    workers = 1 if processes is None else int(processes)
+    if workers > 1 and len(missing) >= _POOL_MIN_SEEDS:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            list(pool.map(cached_forest_variant, missing, [distribution] * len(missing),
+                          chunksize=max(1, len(missing) // (4 * workers))))
+    return [cached_forest_variant(seed, distribution) for seed in seeds]
 
 
 def variant_scene(variant: ForestVariant,

@@ -5,6 +5,9 @@ Each variant (mjquad.scene.random_forest) is a track of the bank with its own tr
 task's SDF and both backends' depth rays read the trunks of the current track. The variants share
 the scene models/scenes/forest_random.xml (the ground and the flight volume).
 
+Variants are drawn once per machine and kept in a cache (mjquad.scene.random_forest.cache_dir),
+≈0.13 s per variant on one core the first time.
+
 Seeds: training uses seeds first_seed .. first_seed + num_variants - 1 (default 0 .. 1023);
 evaluation on unseen forests uses seeds from HELD_OUT_FIRST_SEED on, which no training bank of
 fewer than HELD_OUT_FIRST_SEED variants reaches.
