@@ -62,7 +62,8 @@ def _add_generalize(subparsers) -> None:
                     "table row per policy and set; with policy snapshots of one run "
                     "(mjquad train --export-every) the rows give success against the speed "
                     "limit each was trained with.")
-    parser.add_argument("--policy", required=True, nargs="+", help="policy .npz files")
+    parser.add_argument("--policy", required=True, nargs="+",
+                        help="policy .npz files or baseline names (polynomial)")
     parser.add_argument("--forests", type=int, default=100, help="held-out forests (default 100)")
     parser.add_argument("--forest-runs", type=int, default=1, help="runs per forest (default 1)")
     parser.add_argument("--tracks", nargs="*", default=[], help="further tracks to fly")

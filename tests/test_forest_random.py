@@ -619,6 +619,24 @@ def test_evaluate_unseen_forests_and_markdown():
                         "8.00"]
 
 
+def test_a_baseline_flies_each_unseen_forest_on_its_own_plan():
+    """The polynomial baseline plans for one track, so it flies the forests one at a time: in
+    1 s each run heads for its own forest's first waypoint (the plan of another forest would
+    not). Two forests x 2 runs."""
+    config = default_task_config(time_limit_s=1.0)
+    evaluation = evaluate_unseen_forests("polynomial", num_forests=2, runs=2, config=config)
+    variants = sample_forest_variants(range(HELD_OUT_FIRST_SEED, HELD_OUT_FIRST_SEED + 2))
+    assert [result.run for result in evaluation.runs] == [0, 1, 2, 3]
+    assert [result.seed for result in evaluation.runs] == [0, 1, 2, 3]
+    for result in evaluation.runs:
+        track = variants[result.run // 2].track
+        start, first = track.start_position, track.waypoint_positions[0]
+        end = np.asarray(result.end_position_m)
+        assert result.waypoint_count == track.num_waypoints
+        # Moved towards its own first waypoint (measured: 2.86-2.93 m closer than the start).
+        assert np.linalg.norm(first - end) < np.linalg.norm(first - start) - 0.5
+
+
 # ----- trained speed limit -----
 
 SCHEDULE = [[0.0, 5.0], [0.5, 7.5], [0.625, 10.0]]

@@ -26,7 +26,7 @@ import numpy as np
 from mjquad.baselines.min_snap import PiecewisePolynomial, TrajectoryPlanningError, minimum_snap
 from mjquad.baselines.se3_controller import Reference, SE3Gains, ctbr_to_normalized, se3_ctbr
 from mjquad.quad.params import Platform
-from mjquad.sdf.grid import sdf_value
+from mjquad.task.step import context_sdf
 from mjquad.track import Track, geometry
 
 HEADING_MIN_SPEED_MPS = 0.5  # below this horizontal speed the heading is held
@@ -246,10 +246,11 @@ class PolynomialPilot:
         """Plan for the track flown in `world` (a mjquad.task.world.TaskWorld)."""
         self.platform = world.platform
         context = world.context
+        track_id = np.array([world.track_names.index(track.name)])  # its own obstacles, if any
 
         def sdf_fn(points):
-            return sdf_value(context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m,
-                             points, np)
+            points = np.asarray(points)
+            return context_sdf(context, track_id, points[None], np)[0]
 
         self.plan = plan_polynomial(track, world.platform, self.settings, sdf_fn)
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from mjquad.evaluation.evaluate import Evaluation, evaluate
 from mjquad.evaluation.metrics import RunResult, run_results, summarize
-from mjquad.evaluation.pilots import Pilot, evaluation_config, load_pilot
+from mjquad.evaluation.pilots import Pilot, PolicyPilot, evaluation_config, load_pilot
 from mjquad.evaluation.rollout import fly
 from mjquad.scene.random_forest import ForestDistribution, sample_forest_variants
 from mjquad.task.config import TaskConfig
@@ -35,18 +35,40 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
                             nthread: int = 0, processes: int | None = None) -> Evaluation:
     """`runs` episodes on each of the forests of seeds first_seed .. + num_forests - 1.
 
-    Run r of forest f is environment f * runs + r, seeded seed + f * runs + r (its drag draw);
-    the RunResults' waypoint_count is that forest's. Deterministic for the seeds.
+    Run r of forest f is seeded seed + f * runs + r (its drag draw); the RunResults'
+    waypoint_count is that forest's. Deterministic for the seeds. A policy flies all forests
+    at once (environment f * runs + r of one vector env, pinned to its forest; the returned log
+    is that env's); a baseline, which plans for one track, flies them one forest at a time (the
+    returned log is the last forest's).
     """
-    from mjquad.backends.mujoco_cpu import MjQuadVectorEnv
-
     if num_forests < 1 or runs < 1:
         raise ValueError(f"num_forests and runs must be >= 1, got {num_forests} and {runs}")
     pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
     seeds = range(int(first_seed), int(first_seed) + int(num_forests))
     variants = sample_forest_variants(seeds, distribution, processes)
-    world = variants_world(variants, evaluation_config(pilot, config), distribution=distribution)
-    forest_of_env = np.repeat(np.arange(num_forests), runs)
+    task_config = evaluation_config(pilot, config)
+    if isinstance(pilot, PolicyPilot):
+        results, log = _fly_forests(pilot, variants, runs, seed, task_config, distribution,
+                                    nthread)
+    else:
+        results = []
+        for index, variant in enumerate(variants):
+            flown, log = _fly_forests(pilot, [variant], runs, seed + index * runs, task_config,
+                                      distribution, nthread)
+            results += [dataclasses.replace(result, run=index * runs + result.run)
+                        for result in flown]
+    name = f"forest_random[{first_seed}:{first_seed + num_forests}]"
+    summary = summarize(results, name, pilot.name, seed)
+    mean_count = float(np.mean([result.waypoint_count for result in results]))
+    return Evaluation(dataclasses.replace(summary, waypoint_count=mean_count), results, log)
+
+
+def _fly_forests(pilot, variants, runs, seed, task_config, distribution, nthread):
+    """Fly `runs` episodes on each variant in one vector env; (RunResults, FlightLog)."""
+    from mjquad.backends.mujoco_cpu import MjQuadVectorEnv
+
+    world = variants_world(variants, task_config, distribution=distribution)
+    forest_of_env = np.repeat(np.arange(len(variants)), runs)
     env = MjQuadVectorEnv((), len(forest_of_env), nthread=nthread, world=world)
     try:
         env.runner.pin_tracks(forest_of_env)
@@ -54,12 +76,8 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
     finally:
         env.close()
     counts = np.asarray(world.bank.waypoint_count)[forest_of_env]
-    results = [dataclasses.replace(result, waypoint_count=int(count))
-               for result, count in zip(run_results(log), counts)]
-    name = f"forest_random[{first_seed}:{first_seed + num_forests}]"
-    summary = summarize(results, name, pilot.name, seed)
-    summary = dataclasses.replace(summary, waypoint_count=float(np.mean(counts)))
-    return Evaluation(summary, results, log)
+    return [dataclasses.replace(result, waypoint_count=int(count))
+            for result, count in zip(run_results(log), counts)], log
 
 
 @dataclass(frozen=True)
