@@ -59,11 +59,13 @@ def trunks_sdf(trunks: TrunkSet, track_id, points, xp=np):
     Returns (N, ...)."""
     points = xp.asarray(points)
     lead = points.shape[:-1]
-    flat = points.reshape(lead[0], -1, 1, 3)  # (N, P, 1, 3)
-    xy = trunks.xy_m[track_id][:, None, :, :]  # (N, 1, M, 2)
+    flat = points.reshape(lead[0], -1, 3)  # (N, P, 3)
+    xy = trunks.xy_m[track_id]  # (N, M, 2)
     radius = trunks.radius_m[track_id][:, None, :]  # (N, 1, M)
-    horizontal = flat[..., :2] - xy  # (N, P, M, 2)
-    z = flat[..., 2]  # (N, P, 1)
-    above_axis = xp.maximum(z - trunks.height_m, 0.0) + xp.minimum(z, 0.0)  # beyond the axis ends
-    distance = xp.sqrt(xp.sum(horizontal * horizontal, axis=-1) + above_axis * above_axis) - radius
-    return xp.minimum(xp.min(distance, axis=-1), z[..., 0]).reshape(lead)
+    # Component by component: no (N, P, M, 2) temporaries.
+    dx = flat[:, :, None, 0] - xy[:, None, :, 0]  # (N, P, M)
+    dy = flat[:, :, None, 1] - xy[:, None, :, 1]
+    z = flat[:, :, 2]  # (N, P)
+    beyond_axis = xp.maximum(z - trunks.height_m, 0.0) + xp.minimum(z, 0.0)  # past an axis end
+    distance = xp.sqrt(dx * dx + dy * dy + (beyond_axis * beyond_axis)[:, :, None]) - radius
+    return xp.minimum(xp.min(distance, axis=-1), z).reshape(lead)
