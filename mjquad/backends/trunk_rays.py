@@ -5,8 +5,8 @@ cannot be a static scene of the MuJoCo model. The intersections are MuJoCo's (en
 semantics, as in mjquad.backends.mjx_rays): each trunk is a capsule whose axis runs from z = 0 to
 the trunk height, the ground an unbounded plane z = 0 hit from above. The capsule test is written
 out component by component for vertical axes (no (..., 3) temporaries), which on the CPU is
-several times faster than the general ray_capsule. A ray whose
-nearest hit lies beyond max_range_m, or that hits nothing, reads -1, as on the static casters.
+several times faster than the general ray_capsule. A ray whose nearest hit lies beyond
+max_range_m, or that hits nothing, reads -1, as on the static casters.
 
 Culling (JAX): with num_candidates < M only the num_candidates trunks nearest to the ray origin
 are intersected (jax.lax.top_k on the horizontal distance to their surfaces). The result is

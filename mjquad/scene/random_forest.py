@@ -12,7 +12,10 @@ track cannot be planned draws again from a derived seed, so every seed yields a 
 All variants share one patch, so they share the flight volume, and every trunk is a vertical
 capsule from the ground to above the flight ceiling: the obstacles of a variant are fully given
 by trunk centres (x, y) and radii, which the task uses for an exact, analytic SDF and for the
-depth rays on both backends (mjquad.task.obstacles).
+depth rays on both backends (mjquad.task.obstacles, mjquad.backends.trunk_rays).
+
+Drawing a variant takes about 0.13 s on one core (mostly the planner), so drawn variants are kept
+in a per-machine cache (`cache_dir`), one atomic file per seed.
 """
 
 from __future__ import annotations
@@ -22,8 +25,8 @@ import math
 import os
 import zipfile
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from multiprocessing import get_context
-from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -299,8 +302,3 @@ def patch_scene(distribution: ForestDistribution = ForestDistribution(),
         sdf_resolution_m=0.25,
         comment=("the shared ground of mjquad.scene.random_forest variants; their trunks "
                  f"are drawn per variant from {d}"))
-
-
-def with_overrides(distribution: ForestDistribution, **overrides) -> ForestDistribution:
-    """The distribution with some fields replaced (e.g. a denser forest for evaluation)."""
-    return replace(distribution, **overrides)
