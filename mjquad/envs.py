@@ -28,7 +28,6 @@ Version history (bump the version whenever dynamics, observation or reward chang
 from __future__ import annotations
 
 import dataclasses
-import importlib
 from pathlib import Path
 
 import gymnasium
@@ -44,8 +43,8 @@ SCENES = {
     "ObstacleCourse": "obstacle_course",
 }
 MULTI_TRACK_PREFIX = {"ForestMulti": ("forest", "forest_gen_")}
-# ID family -> builder of its world from (num_variants, first_seed, config)
-RANDOM_FAMILIES = {"ForestRandom": "mjquad.task.forest_random:random_forest_world"}
+# ID families whose every reset draws a procedural variant (mjquad.task.forest_random)
+RANDOM_FAMILIES = ("ForestRandom",)
 VERSION = "v0"
 
 
@@ -134,13 +133,13 @@ def random_world(family: str, num_variants: int | None = None, first_seed: int =
     Variants are drawn once per machine and cached (mjquad.scene.random_forest.cache_dir);
     processes > 1 draws the missing ones over that many spawned worker processes (a script
     must then guard its top level with `if __name__ == "__main__":`)."""
-    from mjquad.task.forest_random import DEFAULT_NUM_VARIANTS
+    from mjquad.task.forest_random import DEFAULT_NUM_VARIANTS, random_forest_world
 
-    module_name, function_name = RANDOM_FAMILIES[family].split(":")
-    build = getattr(importlib.import_module(module_name), function_name)
+    if family not in RANDOM_FAMILIES:
+        raise ValueError(f"unknown procedural family '{family}'; families: {RANDOM_FAMILIES}")
     count = DEFAULT_NUM_VARIANTS if num_variants is None else int(num_variants)
-    return build(count, int(first_seed), _task_config(config, task_overrides),
-                 processes=processes)
+    return random_forest_world(count, int(first_seed), _task_config(config, task_overrides),
+                               processes=processes)
 
 
 def make_random_env(family: str = "ForestRandom", num_variants: int | None = None,

@@ -54,8 +54,8 @@ import numpy as np
 from gymnasium import spaces
 from mujoco import mjx
 
-from mjquad.envs import (MULTI_TRACK_PREFIX, RANDOM_FAMILIES, SCENES, VERSION, random_world,
-                         resolve_tracks)
+from mjquad.envs import (MULTI_TRACK_PREFIX, RANDOM_FAMILIES, SCENES, VERSION, env_ids,
+                         random_world, resolve_tracks)
 from mjquad.quad.controller import normalized_to_ctbr
 from mjquad.quad.model import quad_index
 from mjquad.backends.mjx_rays import (
@@ -88,8 +88,7 @@ from mjquad.task.observation import (
     yaw_quaternion,
 )
 from mjquad.task.reward import REWARD_TERMS
-from mjquad.task.step import (PhysicsState, TaskContext, TaskState, begin_episodes, context_as,
-                              task_step)
+from mjquad.task.step import PhysicsState, TaskState, begin_episodes, context_as, task_step
 from mjquad.task.world import TaskWorld, load_task_world, world_model
 from mjquad.track import list_tracks
 
@@ -130,11 +129,6 @@ class MjxState(NamedTuple):
     checkpoints: CheckpointStore | None  # fields (1, T, C, ...); None: fixed (see MjxQuadEnv)
     checkpoint_depths_m: jax.Array | None  # (1, T, C, 16) pooled depth of each stored checkpoint
     rng: jax.Array  # PRNG key
-
-
-def _context_as_jax(context: TaskContext) -> TaskContext:
-    """The task context with every array on the JAX device (float32 / int32)."""
-    return context_as(context, jnp)
 
 
 def build_mjx_model(world: TaskWorld) -> mujoco.MjModel:
@@ -186,7 +180,7 @@ class MjxQuadEnv:
         self._ray_scene = (None if self.world.context.trunks is not None
                            else self._build_ray_scene(forward, max_ray_candidates))
         self._substep = make_mjx_substep(self.model, self.platform)
-        self._context = _context_as_jax(self.world.context)
+        self._context = context_as(self.world.context, jnp)  # every array on the JAX device
         self._trunks = self._context.trunks  # None: the scene's static obstacles
         self._enabled_tracks = jnp.asarray(self.world.enabled_tracks)
         self._drag_low = jnp.asarray(self.world.drag_low)
@@ -474,12 +468,6 @@ class MjxQuadEnv:
             checkpoint_depths_m=checkpoint_depths,
             rng=rng,
         )
-
-
-def env_ids() -> list[str]:
-    """The IDs `make_env` knows (the same as mjquad.envs.env_ids())."""
-    families = list(SCENES) + list(MULTI_TRACK_PREFIX) + list(RANDOM_FAMILIES)
-    return [f"MjQuad-{family}-{VERSION}" for family in families]
 
 
 def _config(config: TaskConfig | None, overrides: dict) -> TaskConfig:

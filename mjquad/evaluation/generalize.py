@@ -24,7 +24,7 @@ from mjquad.evaluation.metrics import RunResult, run_results, summarize
 from mjquad.evaluation.pilots import Pilot, PolicyPilot, evaluation_config, load_pilot
 from mjquad.evaluation.rollout import fly
 from mjquad.scene.random_forest import ForestDistribution, sample_forest_variants
-from mjquad.task.config import TaskConfig
+from mjquad.task.config import TaskConfig, default_task_config
 from mjquad.task.forest_random import HELD_OUT_FIRST_SEED, variants_world
 
 
@@ -96,16 +96,16 @@ class GeneralizationRow:
 
 
 def _row(pilot_name, speed_limit, set_name, results: list[RunResult]) -> GeneralizationRow:
-    success = [r for r in results if r.success]
+    summary = summarize(results, set_name, pilot_name, seed=0)  # rates, speeds, times
+    successful = [r.mean_speed_mps for r in results if r.success]
     return GeneralizationRow(
         pilot=pilot_name, trained_speed_limit_mps=speed_limit, evaluation_set=set_name,
-        runs=len(results), success_rate=float(np.mean([r.success for r in results])),
-        mean_speed_mps=float(np.mean([r.mean_speed_mps for r in results])),
-        mean_speed_success_mps=(float(np.mean([r.mean_speed_mps for r in success]))
-                                if success else None),
+        runs=summary.runs, success_rate=summary.success_rate,
+        mean_speed_mps=summary.mean_speed_mps,
+        mean_speed_success_mps=float(np.mean(successful)) if successful else None,
         waypoint_share=float(np.sum([r.waypoints_passed for r in results])
                              / np.sum([r.waypoint_count for r in results])),
-        mean_time_s=float(np.mean([r.flight_time_s for r in success])) if success else None)
+        mean_time_s=summary.mean_time_s)
 
 
 def trained_speed_limit(pilot: Pilot) -> float | None:
@@ -118,8 +118,8 @@ def trained_speed_limit(pilot: Pilot) -> float | None:
     schedule = policy.env_config.get("speed_limit_schedule")
     if progress is None or not schedule:
         return None
-    reached = [value for start, value in schedule if start <= float(progress)]
-    return float(reached[-1] if reached else schedule[0][1])
+    schedule = tuple((float(start), float(value)) for start, value in schedule)
+    return default_task_config(speed_limit_schedule=schedule).speed_limit_mps(float(progress))
 
 
 def generalization_table(pilots, num_forests: int = 100, forest_runs: int = 1, tracks=(),
