@@ -3,15 +3,15 @@ observations, reward terms and terminations.
 
 The case: track obstacle_course_2 from its start (no checkpoint resets, nominal drag), a scripted
 flight towards the first waypoint at 5 m/s that passes it after ~0.7 s and then keeps climbing
-along the same line until it hits an obstacle after ~1.6 s (a collision, not a time-out). The
-actions are computed once from the CPU observations and replayed open-loop on MJX.
+along the same line until it hits an obstacle after ~1.6 s (a collision, not a time-out; the
+line leaves the guiding path by 2.5 m, so d_gp_max is raised to 4 m). The actions are computed
+once from the CPU observations and replayed open-loop on MJX.
 
 Tolerances: plugin and twin drift apart by < 1 mm over 2 s of aggressive flight
 (tests/test_platform_mjx.py); on this 1.6 s flight the float32 MJX state stays within 1e-4 m and
 1e-4 m/s of the float64 CPU state. The bounds below are about 10x the worst case measured on this
 flight (noted beside each). Reward terms get an absolute bound plus a relative one: the progress
-term is a difference of float32 arclengths of ~10 m scaled by c_P / dt, and reaches ~900 on the
-step where the closest guiding-path point jumps to another segment.
+term is a difference of float32 arclengths of ~10 m scaled by c_P.
 """
 
 import jax
@@ -29,7 +29,7 @@ from mjquad.task.reward import REWARD_TERMS
 TRACK = "obstacle_course_2"
 SCENE = "obstacle_course"
 ENV_ID = "MjQuad-ObstacleCourse-v0"
-TASK = dict(checkpoint_reset_probability=0.0, randomize_drag=False)
+TASK = dict(checkpoint_reset_probability=0.0, randomize_drag=False, d_gp_max_m=4.0)
 SPEED_MPS = 5.0
 MAX_STEPS = 200
 PLATFORM = load_platform()
@@ -39,10 +39,10 @@ OBS_TOLERANCE = {
     "velocity_mps": (slice(0, 3), 1e-3),  # measured 1.1e-4
     "rotation": (slice(3, 12), 3e-4),  # measured 2.8e-5
     "waypoint_rel_m": (slice(12, 15), 1e-3),  # measured 8.1e-5
-    "visible_point_rel_m": (slice(15, 18), 1e-3),  # measured 8.2e-5
+    "visible_point_rel_m": (slice(15, 18), 1e-3),  # measured 6.3e-5
     "depth_m": (slice(18, 34), 1e-2),  # measured 7.6e-4
 }
-# Per scaled term: |mjx - cpu| <= atol + rtol |cpu|; measured worst: progress 0.13 at 930,
+# Per scaled term: |mjx - cpu| <= atol + rtol |cpu|; measured worst: progress 1.0e-3 at 10.7,
 # waypoint 5.4e-4 at 85, all others < 1e-4.
 REWARD_ATOL = 1e-2
 REWARD_RTOL = 1e-3

@@ -146,6 +146,8 @@ def test_evaluation_resets_never_use_checkpoints_and_restore_stored_states():
     np.testing.assert_allclose(start.velocity_mps[:2], velocity[:2])
     np.testing.assert_allclose(start.rotor_speeds_radps[:2], 1234.0)
     np.testing.assert_array_equal(start.next_waypoint, [1, 1, 0, 0])
+    # Progress is tracked from the start's arclength: checkpoint 2 sits at 3 m, the start at 0.
+    np.testing.assert_allclose(start.arclength_m, [3.0, 3.0, 0.0, 0.0])
 
 
 def test_track_sampling_uses_only_the_enabled_set_uniformly():

@@ -20,9 +20,10 @@ STEP_M = 0.04  # scripted flight: 4 m/s at 100 Hz
 HOVER = 1700.0
 
 
-def trunk_world():
-    """A straight 20 m track along +x at 1 m height and a vertical trunk standing on it."""
-    track = types.SimpleNamespace(
+def trunk_world(track=None):
+    """A straight 20 m track along +x at 1 m height (or `track`) and a vertical trunk standing
+    on it."""
+    track = track or types.SimpleNamespace(
         name="line", scene="synthetic", start_position=np.array([0.0, 0.0, 1.0]),
         start_yaw_rad=0.0, start_velocity=np.zeros(3),
         waypoint_positions=np.array([[5.0, 0, 1], [20.0, 0, 1]]),
@@ -48,7 +49,8 @@ def start_at(position, num_envs=1):
         track_id=np.zeros(num_envs, np.int32), position_m=np.tile(position, (num_envs, 1)),
         quaternion=np.tile(yaw_quaternion(0.0), (num_envs, 1)), velocity_mps=np.zeros((num_envs, 3)),
         body_rates_radps=np.zeros((num_envs, 3)), rotor_speeds_radps=np.full((num_envs, 4), HOVER),
-        next_waypoint=np.zeros(num_envs, np.int32), drag_coefficients=np.zeros((num_envs, 3)),
+        next_waypoint=np.zeros(num_envs, np.int32), arclength_m=np.zeros(num_envs),
+        drag_coefficients=np.zeros((num_envs, 3)),
         from_checkpoint=np.zeros(num_envs, bool))
 
 
@@ -134,6 +136,33 @@ def test_hovering_is_truncated_at_the_time_limit_and_not_terminated():
         assert not bool(result.termination.terminated[0])
     # Hovering below v_min: r_V = 20^(0.5 - 0), reduced by the first-steps factor.
     assert result.scaled_terms["velocity"][0] == pytest.approx(-0.2 * 0.2 * 20.0**0.5)
+
+
+def test_progress_keeps_to_the_leg_it_is_on_where_the_path_folds_back():
+    """A path out 6 m along +x and back 1.6 m beside itself: flying out 0.9 m off the outbound
+    leg, nearer the return leg, progress follows the flight (the whole-path search would put it
+    at 6 + 1.6 + 3 = 10.6 m at x = 3 and pay for the jump)."""
+    fold = types.SimpleNamespace(
+        name="fold", scene="synthetic", start_position=np.array([0.0, 0.0, 1.0]),
+        start_yaw_rad=0.0, start_velocity=np.zeros(3),
+        waypoint_positions=np.array([[6.0, 0, 1], [0.0, 1.6, 1]]),
+        waypoint_directions=np.array([[1.0, 0, 0], [-1.0, 0, 0]]),
+        waypoint_tolerances_m=np.array([1.0, 1.0]),
+        guiding_path=np.array([[0.0, 0, 1], [6.0, 0, 1], [6.0, 1.6, 1], [0.0, 1.6, 1]]),
+        train=True, eval=True)
+    config = default_task_config(observation="privileged")  # no yaw factor in the progress
+    context = trunk_world(fold)
+    state, _ = begin_episodes(config, context, start_at([0.0, 0.0, 1.0]), NO_HITS, 5.0)
+    store = initial_checkpoint_store(context.bank, 1, HOVER)
+    for k in range(1, 76):  # to x = 3 m
+        physics = physics_at(k * STEP_M)._replace(position_m=np.array([[k * STEP_M, 0.9, 1.0]]))
+        result = task_step(config, context, state, physics, NO_HITS, store, np.zeros(1))
+        state = result.state
+        assert result.info["arclength_m"][0] == pytest.approx(k * STEP_M)
+        assert result.info["distance_to_path_m"][0] == pytest.approx(0.9)
+        # 150 * 0.04 m * (1 - 0.9 / 2).
+        assert result.scaled_terms["progress"][0] == pytest.approx(150.0 * STEP_M * 0.55)
+    assert not bool(result.termination.terminated[0])
 
 
 def test_passing_a_checkpoint_stores_the_state():

@@ -53,6 +53,7 @@ class EpisodeStart(NamedTuple):
     body_rates_radps: object  # (N, 3)
     rotor_speeds_radps: object  # (N, 4)
     next_waypoint: object  # (N,) int32
+    arclength_m: object  # (N,) guiding-path arclength the episode starts at, m
     drag_coefficients: object  # (N, 3) N s/m
     from_checkpoint: object  # (N,) bool
 
@@ -196,6 +197,8 @@ def sample_episode_starts(bank: TrackBank, store: CheckpointStore, uniforms: Res
                                   xp.full((num_envs, NUM_ROTORS), hover_rotor_speed_radps)),
         next_waypoint=choose(store.next_waypoint, xp.zeros(num_envs, dtype=xp.int32)).astype(
             xp.int32),
+        # Track starts sit at the path's start; checkpoint c at arclength (c + 1) * spacing.
+        arclength_m=xp.where(from_checkpoint, (checkpoint + 1) * bank.checkpoint_spacing_m, 0.0),
         drag_coefficients=drag_low + uniforms.drag * (drag_high - drag_low),
         from_checkpoint=from_checkpoint,
     )

@@ -53,6 +53,9 @@ class TaskState(NamedTuple):
     next_waypoint: object  # (N,) int32, == waypoint count after the last one
     prev_position_m: object  # (N, 3) position after the previous step
     prev_arclength_m: object  # (N,) guiding-path arclength of the previous closest point
+    # (N,) the furthest arclength reached this episode, m: the closest point is sought within
+    # TaskConfig.path_search_window_m of it (see closest_point_on_path).
+    furthest_arclength_m: object
     step_count: object  # (N,) int32 steps taken in this episode
     speed_limit_mps: object  # (N,) v_max of this episode
 
@@ -102,10 +105,13 @@ def context_sdf(context: TaskContext, track_id, points, xp=np):
     return sdf_value(context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, points, xp)
 
 
-def _guidance(config: TaskConfig, context: TaskContext, track_id, position_m, xp, nthread=1):
-    """Closest guiding-path point and the furthest visible one for each environment."""
+def _guidance(config: TaskConfig, context: TaskContext, track_id, position_m, near_arclength_m,
+              xp, nthread=1):
+    """Closest guiding-path point within TaskConfig.path_search_window_m of the arclength
+    near_arclength_m (N,), and the furthest visible one, for each environment."""
     path = track_path(context.bank, track_id)  # (N, Pmax, ...)
-    _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp)
+    _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp, near_arclength_m,
+                                                       config.path_search_window_m)
     visible_m = None
     if xp is np and context.trunks is None:
         visible_m = _furthest_visible_point_compiled(config, context, track_id, position_m,
@@ -183,8 +189,8 @@ def begin_episodes(config: TaskConfig, context: TaskContext, start: EpisodeStart
     physics = PhysicsState(start.position_m, start.quaternion, start.velocity_mps,
                            start.body_rates_radps, start.rotor_speeds_radps)
     rotation = rotation_matrix_from_quaternion(physics.quaternion, xp)
-    arclength_m, _, visible_m = _guidance(config, context, start.track_id, physics.position_m, xp,
-                                          nthread)
+    arclength_m, _, visible_m = _guidance(config, context, start.track_id, physics.position_m,
+                                          start.arclength_m, xp, nthread)
     next_waypoint_m, _ = _next_waypoint_position(context.bank, start.track_id, start.next_waypoint,
                                                  xp)
     observation, _, _ = _observe(config, context, physics, rotation, next_waypoint_m, visible_m,
@@ -195,6 +201,7 @@ def begin_episodes(config: TaskConfig, context: TaskContext, start: EpisodeStart
         next_waypoint=start.next_waypoint,
         prev_position_m=physics.position_m,
         prev_arclength_m=arclength_m,
+        furthest_arclength_m=arclength_m,
         step_count=xp.zeros(num_envs, dtype=xp.int32),
         speed_limit_mps=xp.zeros(num_envs, dtype=arclength_m.dtype) + speed_limit_mps,
     )
@@ -220,8 +227,10 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
     bank = context.bank
     track_id = state.track_id
     rotation = rotation_matrix_from_quaternion(physics.quaternion, xp)  # (N, 3, 3)
-    arclength_m, distance_m, visible_m = _guidance(config, context, track_id,
-                                                   physics.position_m, xp, nthread)
+    # Searching around the furthest arclength reached, not the last one, keeps the estimate
+    # from sliding backwards along a hairpin's other leg step by step.
+    arclength_m, distance_m, visible_m = _guidance(config, context, track_id, physics.position_m,
+                                                   state.furthest_arclength_m, xp, nthread)
 
     # Waypoint passing (eq. 3.20), only while a waypoint is left.
     waypoint_m, waypoint_index = _next_waypoint_position(bank, track_id, state.next_waypoint, xp)
@@ -302,6 +311,7 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
         next_waypoint=next_waypoint,
         prev_position_m=physics.position_m,
         prev_arclength_m=arclength_m,
+        furthest_arclength_m=xp.maximum(state.furthest_arclength_m, arclength_m),
         step_count=step_count,
         speed_limit_mps=state.speed_limit_mps,
     )

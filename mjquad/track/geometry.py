@@ -66,11 +66,15 @@ def _safe_divide(numerator, denominator, xp):
     return xp.where(nonzero, numerator / xp.where(nonzero, denominator, 1.0), 0.0)
 
 
-def closest_point_on_path(path: PathArrays, p, xp=np):
+def closest_point_on_path(path: PathArrays, p, xp=np, near_arclength_m=None, window_m=None):
     """Closest point on the polyline to each query point.
 
     path: PathArrays whose batch dims broadcast with those of `p`.
     p: (..., 3) query positions, m.
+    near_arclength_m, window_m: with both given, only the path piece within window_m of
+    arclength near_arclength_m (...) is searched, so a point between two distant parts of the
+    path that pass close to each other keeps to the part it is on (progress tracking); without
+    them the whole path is searched.
     Returns (point (..., 3) m, arclength_m (...) from the path start, distance_m (...)).
     Ties go to the earliest segment, so progress along a path never skips a revisit.
     """
@@ -78,10 +82,20 @@ def closest_point_on_path(path: PathArrays, p, xp=np):
     offset = p[..., None, :] - path.seg_start  # (..., S, 3)
     seg_len_sq = xp.sum(path.seg_vec * path.seg_vec, axis=-1)  # (..., S)
     t = xp.clip(_safe_divide(xp.sum(offset * path.seg_vec, axis=-1), seg_len_sq, xp), 0.0, 1.0)
+    seg_first = path.cum_len[..., :-1]  # (..., S) arclength of each segment's start
+    arclength = seg_first + t * path.seg_len  # (..., S)
+    in_window = None
+    if near_arclength_m is not None:
+        near = xp.asarray(near_arclength_m)[..., None]
+        lo = xp.maximum(seg_first, near - window_m)
+        hi = xp.minimum(path.cum_len[..., 1:], near + window_m)
+        in_window = lo <= hi
+        arclength = xp.clip(arclength, lo, hi)
+        t = _safe_divide(arclength - seg_first, path.seg_len, xp)
     foot = path.seg_start + t[..., None] * path.seg_vec  # (..., S, 3)
     dist = xp.linalg.norm(p[..., None, :] - foot, axis=-1)  # (..., S)
-    arclength = path.cum_len[..., :-1] + t * path.seg_len  # (..., S)
-    best = xp.argmin(dist, axis=-1)[..., None]  # (..., 1)
+    search = dist if in_window is None else xp.where(in_window, dist, xp.inf)
+    best = xp.argmin(search, axis=-1)[..., None]  # (..., 1)
     point = xp.take_along_axis(foot, best[..., None], axis=-2)[..., 0, :]
     arclength_m = xp.take_along_axis(arclength, best, axis=-1)[..., 0]
     distance_m = xp.take_along_axis(dist, best, axis=-1)[..., 0]
