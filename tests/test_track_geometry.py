@@ -98,25 +98,33 @@ def test_windowed_search_keeps_to_the_part_of_the_path_it_is_on():
     # The whole path: the return leg is nearer (0.4 m, arclength 21 + 15 = 36 m).
     _, s, d = geometry.closest_point_on_path(path, query)
     assert (s, d) == pytest.approx((36.0, 0.4))
-    # Near arclength 4 m, within 5 m: the outbound leg, 0.6 m away at 5 m.
-    point, s, d = geometry.closest_point_on_path(path, query, np, 4.0, 5.0)
+    # Between arclengths 0 and 9 m: the outbound leg, 0.6 m away at 5 m.
+    point, s, d = geometry.closest_point_on_path(path, query, np, (0.0, 9.0))
     assert (s, d) == pytest.approx((5.0, 0.6))
     np.testing.assert_allclose(point, [5.0, 0.0, 0.0])
-    # The found point never leaves the window: 12 m along the leg is clipped to 0 + 5 m.
-    point, s, d = geometry.closest_point_on_path(path, np.array([12.0, 0.0, 0.0]), np, 0.0, 5.0)
+    # The found point never leaves the range: 12 m along the leg is clipped to 5 m.
+    point, s, d = geometry.closest_point_on_path(path, np.array([12.0, 0.0, 0.0]), np,
+                                                 (-1.0, 5.0))
     assert (s, d) == pytest.approx((5.0, 7.0))
-    # Around the turn: a window reaching past the far end takes the second segment.
-    _, s, d = geometry.closest_point_on_path(path, np.array([20.3, 0.5, 0.0]), np, 18.0, 5.0)
+    # On the way back, 0.4 m from the outbound leg: 1 m behind the furthest point reached
+    # (26 m) keeps it on the return leg, where the whole path would send it back 11 m.
+    _, s, d = geometry.closest_point_on_path(path, np.array([15.0, 0.4, 0.0]), np, (25.0, 31.0))
+    assert (s, d) == pytest.approx((26.0, 0.6))
+    _, s, _ = geometry.closest_point_on_path(path, np.array([15.0, 0.4, 0.0]))
+    assert s == pytest.approx(15.0)
+    # Around the turn: a range reaching past the far end takes the second segment.
+    _, s, d = geometry.closest_point_on_path(path, np.array([20.3, 0.5, 0.0]), np, (17.0, 23.0))
     assert (s, d) == pytest.approx((20.5, 0.3))
 
 
 @settings(max_examples=60, deadline=None)
 @given(monotone_paths(), points3, st.floats(0.0, 1.0))
-def test_a_window_over_the_whole_path_is_the_whole_path_search(points, query, fraction):
+def test_a_range_over_the_whole_path_is_the_whole_path_search(points, query, fraction):
     path = geometry.path_arrays(points)
     length = float(path.cum_len[-1])
     whole = geometry.closest_point_on_path(path, query)
-    windowed = geometry.closest_point_on_path(path, query, np, fraction * length, length + 1.0)
+    windowed = geometry.closest_point_on_path(path, query, np,
+                                              (-fraction * length, (1 + fraction) * length))
     for a, b in zip(whole, windowed):
         np.testing.assert_allclose(a, b, atol=1e-9)
 
@@ -136,18 +144,20 @@ def test_racing_0_progress_follows_the_flight_where_the_path_passes_itself():
     assert np.max(np.abs(s_whole - s_true)) > 40.0
     tracked, furthest = [], 0.0  # as the task does (mjquad.task.step)
     for position in positions:
-        _, s, _ = geometry.closest_point_on_path(path, position, np, furthest, 5.0)
+        _, s, _ = geometry.closest_point_on_path(path, position, np, (furthest - 1.0,
+                                                                      furthest + 5.0))
         tracked.append(float(s))
         furthest = max(furthest, float(s))
     tracked = np.asarray(tracked)
-    # Where the whole-path search stays local it is the answer.
+    # Where the whole-path search stays local, they differ only where the weave turns back
+    # more than the 1 m allowed behind the furthest point.
     local = np.abs(s_whole - s_true) < 5.0
-    np.testing.assert_allclose(tracked[local], s_whole[local], atol=1e-9)
+    assert np.max(np.abs(tracked - s_whole)[local]) < 0.51
     # Off by less than 2 m everywhere but the hairpin after gate 5 (arclength 47.8 m), whose
-    # legs lie within the weave of each other; there both searches answer the other leg.
+    # legs, 0.5 m apart, lie within the weave of each other.
     hairpin = (s_true > 47.5) & (s_true < 52.5)
     assert np.max(np.abs(tracked - s_true)[~hairpin]) < 2.0
-    assert np.max(np.abs(tracked - s_true)[hairpin]) < 8.0
+    assert np.max(np.abs(tracked - s_true)[hairpin]) < 5.0
 
 
 # ---------------------------------------------------------------- closest point, properties
@@ -299,7 +309,8 @@ def test_numpy_and_jax_agree_and_jit_and_vmap_work():
     @jax.jit
     def jax_all(p, a, b):
         point, s, d = geometry.closest_point_on_path(path_jax, p, jnp)
-        windowed = geometry.closest_point_on_path(path_jax, p, jnp, jnp.full(p.shape[0], 3.0), 2.0)
+        windowed = geometry.closest_point_on_path(path_jax, p, jnp,
+                                                  (jnp.full(p.shape[0], 1.0), 5.0))
         visible = geometry.furthest_visible_point(path_jax, p, s, lambda x: sdf(x, jnp), 0.1, 0.25,
                                                   4.0, jnp)
         passed, crossing = geometry.waypoint_crossing(a, b, jnp.zeros(3), jnp.array([1.0, 0, 0]),
@@ -319,7 +330,7 @@ def test_numpy_and_jax_agree_and_jit_and_vmap_work():
     assert np.mean(np.all(np.abs(np.asarray(got[3]) - visible) < 1e-4, axis=-1)) >= 0.95
     np.testing.assert_array_equal(got[4], passed)
     np.testing.assert_allclose(got[5], crossing, atol=1e-5)
-    for a, b in zip(got[6], geometry.closest_point_on_path(path_np, queries, np, 3.0, 2.0)):
+    for a, b in zip(got[6], geometry.closest_point_on_path(path_np, queries, np, (1.0, 5.0))):
         np.testing.assert_allclose(a, b, atol=1e-4)
 
     # vmap over environments with their own (padded) paths equals the broadcast batch.

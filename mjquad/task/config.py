@@ -68,13 +68,15 @@ class TaskConfig:
     # (eq. 4.10): r_V <= 10^cap. The thesis leaves it unbounded (see mjquad/task/reward.py).
     velocity_penalty_max_excess_mps: float = 1.0
     d_gp_max_m: float = 2.0  # farther than this from the guiding path terminates (thesis: no value)
-    # The closest guiding-path point (progress p, d_t and d_gp of eq. 4.2-4.6) is sought within
-    # this arclength of the furthest one reached in the episode, either way. A search over the
-    # whole path jumps where two distant parts of it pass close by (racing_0's last leg runs
+    # The closest guiding-path point (progress p, d_t and d_gp of eq. 4.2-4.6) is sought between
+    # these arclengths behind and ahead of the furthest one reached in the episode. A search over
+    # the whole path jumps where two distant parts of it pass close by (racing_0's last leg runs
     # 0.8 m beside its second): hovering there earned the end-of-path d_t every step, and flying
-    # on lost tens of metres of progress at once. A step covers < 0.5 m; the margin is for
-    # corner cutting and for hairpins, whose legs lie close in arclength too.
-    path_search_window_m: float = 5.0
+    # on lost tens of metres of progress at once. A step covers < 0.5 m; ahead, the margin is for
+    # corner cutting; behind, it is short so that the way back out of a hairpin (racing_0 after
+    # gate 5: legs 0.5 m apart) is not taken for the way in.
+    path_search_behind_m: float = 1.0
+    path_search_ahead_m: float = 5.0
     # Penalties (orientation, angular velocity, velocity, obstacle avoidance) are multiplied by
     # this factor in the first `reduced_penalty_steps` steps of an episode (§5.1: lowered, no
     # value given); a hover start is slow and unaligned, which these terms would punish.
@@ -109,7 +111,8 @@ class TaskConfig:
         _check_positive("control_dt_s", self.control_dt_s)
         _check_positive("time_limit_s", self.time_limit_s)
         _check_positive("d_gp_max_m", self.d_gp_max_m)
-        _check_positive("path_search_window_m", self.path_search_window_m)
+        _check_positive("path_search_behind_m", self.path_search_behind_m)
+        _check_positive("path_search_ahead_m", self.path_search_ahead_m)
         _check_positive("velocity_penalty_max_excess_mps", self.velocity_penalty_max_excess_mps)
         _check_positive("depth_max_range_m", self.depth_max_range_m)
         _check_positive("depth_fov_deg", self.depth_fov_deg)

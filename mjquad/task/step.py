@@ -105,13 +105,15 @@ def context_sdf(context: TaskContext, track_id, points, xp=np):
     return sdf_value(context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, points, xp)
 
 
-def _guidance(config: TaskConfig, context: TaskContext, track_id, position_m, near_arclength_m,
-              xp, nthread=1):
-    """Closest guiding-path point within TaskConfig.path_search_window_m of the arclength
-    near_arclength_m (N,), and the furthest visible one, for each environment."""
+def _guidance(config: TaskConfig, context: TaskContext, track_id, position_m,
+              furthest_arclength_m, xp, nthread=1):
+    """Closest guiding-path point around the arclength furthest_arclength_m (N,) (TaskConfig.
+    path_search_behind_m, path_search_ahead_m), and the furthest visible one, for each
+    environment."""
     path = track_path(context.bank, track_id)  # (N, Pmax, ...)
-    _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp, near_arclength_m,
-                                                       config.path_search_window_m)
+    search = (furthest_arclength_m - config.path_search_behind_m,
+              furthest_arclength_m + config.path_search_ahead_m)
+    _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp, search)
     visible_m = None
     if xp is np and context.trunks is None:
         visible_m = _furthest_visible_point_compiled(config, context, track_id, position_m,
@@ -228,7 +230,7 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
     track_id = state.track_id
     rotation = rotation_matrix_from_quaternion(physics.quaternion, xp)  # (N, 3, 3)
     # Searching around the furthest arclength reached, not the last one, keeps the estimate
-    # from sliding backwards along a hairpin's other leg step by step.
+    # from sliding backwards step by step (along a hairpin's other leg, say).
     arclength_m, distance_m, visible_m = _guidance(config, context, track_id, physics.position_m,
                                                    state.furthest_arclength_m, xp, nthread)
 

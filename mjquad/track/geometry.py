@@ -66,15 +66,14 @@ def _safe_divide(numerator, denominator, xp):
     return xp.where(nonzero, numerator / xp.where(nonzero, denominator, 1.0), 0.0)
 
 
-def closest_point_on_path(path: PathArrays, p, xp=np, near_arclength_m=None, window_m=None):
+def closest_point_on_path(path: PathArrays, p, xp=np, arclength_range_m=None):
     """Closest point on the polyline to each query point.
 
     path: PathArrays whose batch dims broadcast with those of `p`.
     p: (..., 3) query positions, m.
-    near_arclength_m, window_m: with both given, only the path piece within window_m of
-    arclength near_arclength_m (...) is searched, so a point between two distant parts of the
-    path that pass close to each other keeps to the part it is on (progress tracking); without
-    them the whole path is searched.
+    arclength_range_m: optional (lo, hi), each () or (...): only the path piece between these
+    arclengths is searched, so a point between two distant parts of the path that pass close
+    to each other keeps to the part it is on (progress tracking); None: the whole path.
     Returns (point (..., 3) m, arclength_m (...) from the path start, distance_m (...)).
     Ties go to the earliest segment, so progress along a path never skips a revisit.
     """
@@ -85,10 +84,10 @@ def closest_point_on_path(path: PathArrays, p, xp=np, near_arclength_m=None, win
     seg_first = path.cum_len[..., :-1]  # (..., S) arclength of each segment's start
     arclength = seg_first + t * path.seg_len  # (..., S)
     in_window = None
-    if near_arclength_m is not None:
-        near = xp.asarray(near_arclength_m)[..., None]
-        lo = xp.maximum(seg_first, near - window_m)
-        hi = xp.minimum(path.cum_len[..., 1:], near + window_m)
+    if arclength_range_m is not None:
+        range_lo, range_hi = (xp.asarray(bound)[..., None] for bound in arclength_range_m)
+        lo = xp.maximum(seg_first, range_lo)
+        hi = xp.minimum(path.cum_len[..., 1:], range_hi)
         in_window = lo <= hi
         arclength = xp.clip(arclength, lo, hi)
         t = _safe_divide(arclength - seg_first, path.seg_len, xp)
