@@ -82,7 +82,8 @@ def policy_task_settings(policy: Policy) -> dict:
     keep = {"control_dt_s", "physics_substeps", "time_limit_s", "d_gp_max_m",
             "depth_max_range_m", "depth_fov_deg", "depth_pitch_deg", "visible_point_step_m",
             "visible_point_max_ahead_m", "visible_point_los_step_m",
-            "visible_line_clearance_m", "v_min_mps"}
+            "visible_line_clearance_m", "v_min_mps", "path_search_behind_m",
+            "path_search_ahead_m"}
     stored = policy.env_config
     settings = {name: stored[name] for name in keep if name in stored}
     if "speed_limit_schedule" in stored:
