@@ -153,7 +153,7 @@ def test_racing_0_progress_follows_the_flight_where_the_path_passes_itself():
     # more than the 1 m allowed behind the furthest point.
     local = np.abs(s_whole - s_true) < 5.0
     assert np.max(np.abs(tracked - s_whole)[local]) < 0.51
-    # Off by less than 2 m everywhere but the hairpin after gate 5 (arclength 47.8 m), whose
+    # Off by less than 2 m everywhere but the hairpin after waypoint 5 (arclength 47.8 m), whose
     # legs, 0.5 m apart, lie within the weave of each other.
     hairpin = (s_true > 47.5) & (s_true < 52.5)
     assert np.max(np.abs(tracked - s_true)[~hairpin]) < 2.0

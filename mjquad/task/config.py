@@ -74,7 +74,7 @@ class TaskConfig:
     # 0.8 m beside its second): hovering there earned the end-of-path d_t every step, and flying
     # on lost tens of metres of progress at once. A step covers < 0.5 m; ahead, the margin is for
     # corner cutting; behind, it is short so that the way back out of a hairpin (racing_0 after
-    # gate 5: legs 0.5 m apart) is not taken for the way in.
+    # its fifth waypoint: legs 0.5 m apart) is not taken for the way in.
     path_search_behind_m: float = 1.0
     path_search_ahead_m: float = 5.0
     # Penalties (orientation, angular velocity, velocity, obstacle avoidance) are multiplied by

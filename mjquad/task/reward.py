@@ -18,10 +18,11 @@ Deviations that the equations leave open, and what is done here:
   Uncapped, early random flight at 3-4x the 5 m/s limit returned -1e9 per episode in training.
 - In the first `reduced_penalty_steps` steps of an episode the penalty terms (orientation,
   angular velocity, velocity, obstacle avoidance) are multiplied by `reduced_penalty_factor`.
-- The closest guiding-path point behind p, d_t and d_gp (eq. 4.2, 4.6) is sought only within
-  1 m behind to 5 m ahead (TaskConfig.path_search_behind_m, _ahead_m) of the furthest arclength
-  reached in the episode (mjquad.task.step). The thesis does not say; over the whole path, the closest point jumps
-  between distant parts of a path that pass near each other, and a policy learns to hover there.
+- The closest guiding-path point behind p, d_t and d_gp (eq. 4.2, 4.6) is sought only from 1 m
+  behind to 5 m ahead (TaskConfig.path_search_behind_m, _ahead_m) of the furthest arclength
+  reached in the episode (mjquad.task.step). The thesis does not say; over the whole path, the
+  closest point jumps between distant parts of a path that pass near each other, and a policy
+  learns to hover there.
 - r_C (eq. 4.12) is 1 on any crash: obstacle collision, too far from the guiding path, out of
   the scene bounds, or a non-finite state; a non-finite state zeroes every other term.
 """

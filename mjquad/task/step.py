@@ -53,8 +53,8 @@ class TaskState(NamedTuple):
     next_waypoint: object  # (N,) int32, == waypoint count after the last one
     prev_position_m: object  # (N, 3) position after the previous step
     prev_arclength_m: object  # (N,) guiding-path arclength of the previous closest point
-    # (N,) the furthest arclength reached this episode, m: the closest point is sought within
-    # TaskConfig.path_search_window_m of it (see closest_point_on_path).
+    # (N,) the furthest arclength reached this episode, m: the closest point is sought from
+    # TaskConfig.path_search_behind_m behind it to path_search_ahead_m ahead.
     furthest_arclength_m: object
     step_count: object  # (N,) int32 steps taken in this episode
     speed_limit_mps: object  # (N,) v_max of this episode
