@@ -31,10 +31,15 @@ def _add_eval(subparsers) -> None:
     parser.add_argument("--policy", required=True, help="policy .npz file or baseline name (polynomial)")
     parser.add_argument("--track", required=True, help="track name or .yaml path")
     parser.add_argument("--runs", type=int, default=30, help="number of runs (default 30)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of run 0 (default 0)")
-    parser.add_argument("--out", type=Path, help="folder for runs.csv, evaluation.json, summary.md")
-    parser.add_argument("--threads", type=int, default=0, help="physics threads (0: all CPUs)")
+    _add_seed_out_threads(parser, "folder for runs.csv, evaluation.json, summary.md")
     parser.set_defaults(func=run_eval)
+
+
+def _add_seed_out_threads(parser, out_help: str) -> None:
+    """The options every subcommand that flies runs shares."""
+    parser.add_argument("--seed", type=int, default=0, help="seed of run 0 (default 0)")
+    parser.add_argument("--out", type=Path, help=out_help)
+    parser.add_argument("--threads", type=int, default=0, help="physics threads (0: all CPUs)")
 
 
 def run_eval(args) -> int:
@@ -68,31 +73,20 @@ def _add_generalize(subparsers) -> None:
     parser.add_argument("--forest-runs", type=int, default=1, help="runs per forest (default 1)")
     parser.add_argument("--tracks", nargs="*", default=[], help="further tracks to fly")
     parser.add_argument("--track-runs", type=int, default=10, help="runs per track (default 10)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of run 0 (default 0)")
-    parser.add_argument("--out", type=Path, help="folder for generalization.md and .csv")
-    parser.add_argument("--threads", type=int, default=0, help="physics threads (0: all CPUs)")
+    _add_seed_out_threads(parser, "folder for generalization.md and .csv")
     parser.set_defaults(func=run_generalize)
 
 
 def run_generalize(args) -> int:
-    import csv
-    from dataclasses import asdict
-
-    from mjquad.evaluation.generalize import generalization_table, markdown_rows
+    from mjquad.evaluation.generalize import (generalization_table, markdown_rows,
+                                              write_generalization)
 
     rows = generalization_table(args.policy, args.forests, args.forest_runs, args.tracks,
                                 args.track_runs, seed=args.seed, nthread=args.threads,
                                 processes=os.cpu_count())
-    table = markdown_rows(rows)
-    print(table, end="")
+    print(markdown_rows(rows), end="")
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "generalization.md").write_text(table)
-        with (args.out / "generalization.csv").open("w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=list(asdict(rows[0])))
-            writer.writeheader()
-            writer.writerows(asdict(row) for row in rows)
-        print(f"wrote {args.out / 'generalization.md'}, {args.out / 'generalization.csv'}")
+        print("wrote " + ", ".join(str(path) for path in write_generalization(args.out, rows)))
     return 0
 
 

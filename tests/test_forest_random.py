@@ -19,14 +19,16 @@ What is tested and why:
   tracks; pick_enabled with per-environment masks;
 - CPU (float64) vs MJX (float32) on one scripted flight through a forest (passes a waypoint,
   then hits a trunk): the full open-loop replay (observations, reward terms, terminations, with
-  the tolerances of tests/test_parity_cpu_mjx.py) is marked slow (~19 s, compiling the MJX
+  the tolerances of tests/parity.py) is marked slow (~19 s, compiling the MJX
   step); its fast cousin compares the MJX reset and MJX depths cast at every state the CPU
   flight visited;
 - evaluate_unseen_forests / markdown_rows / trained_speed_limit.
 
-Measured values quoted beside the tolerances are the worst cases on the seeds used here.
+Measured values quoted beside the tolerances are the worst cases on the seeds used here (for
+the parity flight, above PARITY_SEEDS).
 """
 
+import csv
 import dataclasses
 
 import gymnasium
@@ -40,6 +42,8 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 import mjquad  # noqa: F401  (loads the CTBR plugin)
+from parity import assert_observations_agree, assert_steps_agree, fly_through_first_waypoint, \
+    replay_on_mjx
 from scripted_flight import velocity_action
 from mjquad.backends.mjx import TRUNK_CANDIDATES, MjxQuadEnv
 from mjquad.backends.mjx import make_env as make_mjx_env
@@ -53,6 +57,7 @@ from mjquad.evaluation.generalize import (
     evaluate_unseen_forests,
     markdown_rows,
     trained_speed_limit,
+    write_generalization,
 )
 from mjquad.evaluation.pilots import PolicyPilot
 from mjquad.evaluation.rollout import OUTCOMES
@@ -73,7 +78,6 @@ from mjquad.task.checkpoints import pick_enabled
 from mjquad.task.config import TaskConfig, default_task_config
 from mjquad.task.forest_random import HELD_OUT_FIRST_SEED, variants_world
 from mjquad.task.obstacles import PADDING_XY_M, trunk_set, trunk_set_as, trunks_sdf
-from mjquad.task.reward import REWARD_TERMS
 
 DIST = ForestDistribution()
 MAX_RANGE_M = 10.0
@@ -416,19 +420,11 @@ def test_vector_env_pins_tracks():
 # ----- CPU vs MJX -----
 
 # Bank order: the flown track is index 1, so the per-track lookups on MJX are exercised.
+# Tolerances: tests/parity.py. Worst cases measured on this flight: velocity 1.6e-5, rotation
+# 1.9e-6, waypoint 9.5e-6, visible point 1.0e-5, depth 2.0e-4; reward terms: progress 7.5e-4
+# (1.7e-4 beyond rtol), waypoint 1.1e-4 at 95, all others < 2e-5.
 PARITY_SEEDS = (5, 8)
 MAX_STEPS = 150
-OBS_TOLERANCE = {  # those of tests/test_parity_cpu_mjx.py; measured on this flight:
-    "velocity_mps": (slice(0, 3), 1e-3),  # measured 1.6e-5
-    "rotation": (slice(3, 12), 3e-4),  # measured 1.9e-6
-    "waypoint_rel_m": (slice(12, 15), 1e-3),  # measured 9.5e-6
-    "visible_point_rel_m": (slice(15, 18), 1e-3),  # measured 1.0e-5
-    "depth_m": (slice(18, 34), 1e-2),  # measured 2.0e-4
-}
-# Per scaled term: |mjx - cpu| <= atol + rtol |cpu|; measured worst: progress 7.5e-4 (1.7e-4
-# beyond rtol), waypoint 1.1e-4 at 95, all others < 2e-5.
-REWARD_ATOL = 1e-2
-REWARD_RTOL = 1e-3
 
 
 @pytest.fixture(scope="module")
@@ -440,30 +436,19 @@ def parity_world():
 
 @pytest.fixture(scope="module")
 def cpu_flight(parity_world):
-    """Scripted flight on the CPU towards the first waypoint, then straight on."""
+    """Scripted flight on the CPU towards the first waypoint, then straight on, with the state
+    after the reset and after every step."""
     cpu = MjQuadEnv((), world=parity_world)
-    obs, _ = cpu.reset(seed=0)
-    track_id = int(cpu.runner.state.track_id[0])
-    start = cpu.physics.read()
-    observations, actions, infos, terminated = [obs], [], [], []
-    positions, quaternions = [start.position_m[0]], [start.quaternion[0]]
-    direction = None
-    for _ in range(MAX_STEPS):
-        if direction is None or infos[-1]["waypoints_passed"] == 0:
-            direction = obs[12:15] / np.linalg.norm(obs[12:15])
-        action = scripted_action(obs, direction)
-        obs, _, term, trunc, info = cpu.step(action)
-        actions.append(action)
-        observations.append(obs)
-        infos.append(info)
-        terminated.append(term)
-        positions.append(cpu.runner.physics_state.position_m[0])
-        quaternions.append(cpu.runner.physics_state.quaternion[0])
-        if term or trunc:
-            break
-    return dict(track_id=track_id, actions=np.array(actions), obs=np.array(observations),
-                infos=infos, terminated=np.array(terminated), position_m=np.array(positions),
-                quaternion=np.array(quaternions))
+    positions, quaternions = [], []
+
+    def record(env):
+        state = env.physics.read()
+        positions.append(state.position_m[0])
+        quaternions.append(state.quaternion[0])
+
+    flight = fly_through_first_waypoint(cpu, SPEED_MPS, PLATFORM, MAX_STEPS, on_step=record)
+    return dict(flight, track_id=int(cpu.runner.state.track_id[0]),
+                position_m=np.array(positions), quaternion=np.array(quaternions))
 
 
 @pytest.fixture(scope="module")
@@ -474,24 +459,7 @@ def mjx_env(parity_world):
 @pytest.fixture(scope="module")
 def mjx_replay(cpu_flight, mjx_env):
     """The CPU actions replayed open-loop on MJX (~15 s, most of it compiling the step)."""
-    env, track_id = mjx_env, cpu_flight["track_id"]
-
-    @jax.jit
-    def run(rng, actions):
-        state = env.reset(rng, variant=track_id)
-
-        def body(state, action):
-            state = env.step(state, action)
-            return state, (state.info["terminal_obs"], state.metrics, state.terminated,
-                           state.truncated)
-
-        return state, jax.lax.scan(body, state, actions)[1]
-
-    first, (obs, metrics, terminated, truncated) = run(
-        jax.random.PRNGKey(0), jnp.asarray(cpu_flight["actions"], jnp.float32))
-    return dict(obs=np.concatenate([np.asarray(first.obs)[None], np.asarray(obs)]),
-                metrics=jax.tree.map(np.asarray, metrics), terminated=np.asarray(terminated) > 0,
-                truncated=np.asarray(truncated) > 0)
+    return replay_on_mjx(mjx_env, cpu_flight["actions"], variant=cpu_flight["track_id"])
 
 
 def test_parity_case_passes_a_waypoint_then_hits_a_trunk(cpu_flight):
@@ -512,10 +480,7 @@ def test_mjx_reset_and_depths_match_cpu(cpu_flight, mjx_env):
     state = jax.jit(lambda rng: env.reset(rng, variant=track_id))(jax.random.PRNGKey(0))
     assert state.checkpoints is None and state.checkpoint_depths_m is None
     assert int(state.info["track_id"]) == track_id
-    first = np.asarray(state.obs)
-    for name, (part, tolerance) in OBS_TOLERANCE.items():
-        error = np.abs(first[part] - cpu_flight["obs"][0, part]).max()
-        assert error < tolerance, f"reset {name}: max |mjx - cpu| = {error:.3g}"  # < 2e-6
+    assert_observations_agree(np.asarray(state.obs), cpu_flight["obs"][0], "reset ")  # < 2e-6
 
     @jax.jit
     def pooled(position, quaternion):
@@ -536,21 +501,9 @@ def test_mjx_reset_and_depths_match_cpu(cpu_flight, mjx_env):
 
 @pytest.mark.slow
 def test_parity_observations_rewards_and_terminations(cpu_flight, mjx_replay):
-    cpu_obs, mjx_obs = cpu_flight["obs"], mjx_replay["obs"]
-    assert mjx_obs.shape == cpu_obs.shape
-    for name, (part, tolerance) in OBS_TOLERANCE.items():
-        error = np.abs(mjx_obs[:, part] - cpu_obs[:, part]).max()
-        assert error < tolerance, f"{name}: max |mjx - cpu| = {error:.3g} >= {tolerance}"
-    infos, metrics = cpu_flight["infos"], mjx_replay["metrics"]
-    for name in REWARD_TERMS:
-        cpu_term = np.array([info[f"reward/{name}"] for info in infos])
-        excess = np.abs(metrics[f"reward/{name}"] - cpu_term) - REWARD_RTOL * np.abs(cpu_term)
-        assert excess.max() < REWARD_ATOL, f"reward/{name}: off by {excess.max():.3g} beyond rtol"
-    for flag in ("waypoint_passed", "collision", "too_far", "out_of_bounds", "success"):
-        cpu_flag = np.array([bool(info[flag]) for info in infos])
-        np.testing.assert_array_equal(metrics[flag] > 0, cpu_flag, err_msg=flag)
-    np.testing.assert_array_equal(mjx_replay["terminated"], cpu_flight["terminated"])
-    assert not mjx_replay["truncated"].any()
+    assert_observations_agree(mjx_replay["obs"], cpu_flight["obs"])
+    assert_steps_agree(cpu_flight["infos"], cpu_flight["terminated"], mjx_replay)
+    metrics = mjx_replay["metrics"]
     assert metrics["depth_geoms_culled"].max() == 0
     assert 1 <= metrics["depth_geoms_in_range"].max() <= TRUNK_CANDIDATES  # measured 11
 
@@ -584,7 +537,7 @@ class HoverPilot:
         return action
 
 
-def test_evaluate_unseen_forests_and_markdown():
+def test_evaluate_unseen_forests_and_markdown(tmp_path):
     config = dataclasses.replace(default_task_config(), time_limit_s=0.5)
     evaluation = evaluate_unseen_forests(HoverPilot(), num_forests=3, runs=2, config=config,
                                          nthread=1)
@@ -617,6 +570,14 @@ def test_evaluate_unseen_forests_and_markdown():
     assert cells[2][6] == "–" and cells[2][8] == "–"
     assert cells[3] == ["policy-a", "7.5", "forest_eval", "10", "40%", "3.25", "4.50", "62%",
                         "8.00"]
+    # The files of `mjquad generalize --out`: the same table, and one CSV row per table row.
+    markdown, csv_path = write_generalization(tmp_path / "out", rows)
+    assert markdown.read_text() == markdown_rows(rows)
+    with csv_path.open() as handle:
+        written = list(csv.DictReader(handle))
+    assert [row["pilot"] for row in written] == ["hover", "policy-a"]
+    assert written[1]["success_rate"] == "0.4" and written[1]["waypoint_share"] == "0.625"
+    assert written[0]["trained_speed_limit_mps"] == ""
 
 
 def test_a_baseline_flies_each_unseen_forest_on_its_own_plan():

@@ -15,13 +15,15 @@ scenes as unknown environments).
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 
 from mjquad.evaluation.evaluate import Evaluation, evaluate
 from mjquad.evaluation.metrics import RunResult, run_results, summarize
 from mjquad.evaluation.pilots import Pilot, PolicyPilot, evaluation_config, load_pilot
+from mjquad.evaluation.report import write_csv
 from mjquad.evaluation.rollout import fly
 from mjquad.scene.random_forest import ForestDistribution, sample_forest_variants
 from mjquad.task.config import TaskConfig, default_task_config
@@ -155,3 +157,12 @@ def markdown_rows(rows: list[GeneralizationRow]) -> str:
             f"| {_fmt(row.mean_speed_success_mps, '{:.2f}')} | {row.waypoint_share:.0%} "
             f"| {_fmt(row.mean_time_s, '{:.2f}')} |")
     return "\n".join(lines) + "\n"
+
+
+def write_generalization(folder, rows: list[GeneralizationRow]) -> list[Path]:
+    """generalization.md (the markdown_rows table) and generalization.csv in folder."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    table = folder / "generalization.md"
+    table.write_text(markdown_rows(rows))
+    return [table, write_csv(folder / "generalization.csv", [asdict(row) for row in rows])]

@@ -46,9 +46,13 @@ def crash_lines(summary: EvaluationSummary) -> list[str]:
 
 
 def write_runs_csv(path, runs: list[RunResult]) -> Path:
+    return write_csv(path, [run.as_row() for run in runs])
+
+
+def write_csv(path, rows: list[dict]) -> Path:
+    """Rows of equal keys as a CSV file with a header (its folder made if missing)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    rows = [run.as_row() for run in runs]
     with path.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
