@@ -57,6 +57,16 @@ def test_tracks_are_padded_to_common_sizes():
     np.testing.assert_array_equal(bank.eval, [False, True])
 
 
+def test_waypoint_arclengths_take_each_visit_of_a_revisited_point_in_turn():
+    # The path passes (2, 0, 1) twice, at 2 m and at 2 + 2 + 2 + 2 + 2 = 10 m (a square loop):
+    # its second waypoint there is the second visit, not the whole-path closest point (2 m).
+    loop = make_track("loop", [[0, 0, 1], [4, 0, 1], [4, 2, 1], [2, 2, 1], [2, 0, 1], [2, -2, 1]],
+                      [[2, 0, 1], [4, 2, 1], [2, 0, 1], [2, -2, 1]])
+    bank = build_track_bank([loop, STRAIGHT])
+    np.testing.assert_allclose(bank.waypoint_arclength_m[0], [2.0, 6.0, 10.0, 12.0])
+    np.testing.assert_allclose(bank.waypoint_arclength_m[1], [5.5, 5.5, 5.5, 5.5])  # padded
+
+
 def test_bank_rejects_mixed_scenes_and_too_short_paths():
     with pytest.raises(TrackBankError, match="share a scene"):
         build_track_bank([L_TRACK, make_track("x", [[0, 0, 1], [5, 0, 1]], [[5, 0, 1]],

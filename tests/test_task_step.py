@@ -165,6 +165,67 @@ def test_progress_keeps_to_the_leg_it_is_on_where_the_path_folds_back():
     assert not bool(result.termination.terminated[0])
 
 
+def fly_positions(config, context, positions):
+    """Step the task through the given positions (4 m/s along +x, level); the step results."""
+    state, _ = begin_episodes(config, context, start_at(positions[0]), NO_HITS, 5.0)
+    store = initial_checkpoint_store(context.bank, 1, HOVER)
+    results = []
+    for position in positions[1:]:
+        physics = physics_at(0.0)._replace(position_m=np.array([position], dtype=float))
+        results.append(task_step(config, context, state, physics, NO_HITS, store, np.zeros(1)))
+        state = results[-1].state
+    return results
+
+
+HAIRPIN = types.SimpleNamespace(
+    name="hairpin", scene="synthetic", start_position=np.array([0.0, 0.0, 1.0]),
+    start_yaw_rad=0.0, start_velocity=np.zeros(3),
+    waypoint_positions=np.array([[6.0, 0, 1], [0.0, 0.5, 1]]),
+    waypoint_directions=np.array([[1.0, 0, 0], [-1.0, 0, 0]]),
+    waypoint_tolerances_m=np.array([0.3, 1.0]),
+    guiding_path=np.array([[0.0, 0, 1], [6.0, 0, 1], [6.0, 0.5, 1], [0.0, 0.5, 1]]),
+    train=True, eval=True)
+
+
+def test_progress_stops_at_a_waypoint_not_yet_passed():
+    """Turning 2 m short of a hairpin's waypoint onto the way back, 0.5 m beside the way in:
+    without the cap at the waypoint (6 m) the search (to furthest + 5 m) would put the drone on
+    the return leg at 6 + 0.5 + 2 = 8.5 m and pay for it."""
+    config = default_task_config(observation="privileged")
+    context = trunk_world(HAIRPIN)
+    out = [[k * STEP_M, 0.0, 1.0] for k in range(101)]  # to x = 4 m
+    back = [[4.0 - k * STEP_M, 0.5, 1.0] for k in range(1, 26)]  # to x = 3 m on the return leg
+    results = fly_positions(config, context, out + back)
+    assert results[99].info["arclength_m"][0] == pytest.approx(4.0)
+    for result in results[100:]:
+        # The closest point of [3, 6] m: the way in, below the drone, 0.5 m off.
+        assert result.info["distance_to_path_m"][0] == pytest.approx(0.5)
+        assert result.info["arclength_m"][0] <= 4.0 + 1e-9
+        assert result.scaled_terms["progress"][0] == 0.0
+        assert int(result.info["waypoints_passed"][0]) == 0
+    # Passed properly, the waypoint lifts the cap: the way back then counts.
+    turn = [[6.0 + 0.04, 0.0, 1.0], [6.04, 0.25, 1.0], [5.9, 0.5, 1.0], [5.5, 0.5, 1.0]]
+    results = fly_positions(config, context, out[:-1] + [[5.96, 0.0, 1.0]] + turn)
+    assert int(results[-1].info["waypoints_passed"][0]) == 1
+    assert results[-1].info["arclength_m"][0] == pytest.approx(6.0 + 0.5 + 0.5)
+
+
+def test_progress_pays_only_for_new_ground():
+    """Forward to 2 m, back to 1.5 m, forward to 2.5 m on the path: progress is paid for the
+    2.5 m reached, once; the steps back and the 0.5 m flown again earn nothing and cost nothing."""
+    config = default_task_config(observation="privileged")  # no yaw factor in the progress
+    context = trunk_world()
+    xs = ([k * STEP_M for k in range(51)] + [2.0 - k * STEP_M for k in range(1, 13)]
+          + [1.52 + k * STEP_M for k in range(1, 25)])
+    results = fly_positions(config, context, [[x, 0.0, 1.0] for x in xs])
+    progress = np.array([r.terms["progress"][0] for r in results])
+    assert results[-1].info["arclength_m"][0] == pytest.approx(2.48)
+    assert progress.sum() == pytest.approx(2.48)
+    assert np.all(progress >= 0.0)
+    np.testing.assert_allclose(progress[50:74], 0.0)  # back to 1.52 m, then up to 2.0 m again
+    np.testing.assert_allclose(progress[:50], STEP_M)
+
+
 def test_passing_a_checkpoint_stores_the_state():
     config = default_task_config()
     context = trunk_world()

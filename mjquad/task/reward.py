@@ -20,9 +20,13 @@ Deviations that the equations leave open, and what is done here:
   angular velocity, velocity, obstacle avoidance) are multiplied by `reduced_penalty_factor`.
 - The closest guiding-path point behind p, d_t and d_gp (eq. 4.2, 4.6) is sought only from 1 m
   behind to 5 m ahead (TaskConfig.path_search_behind_m, _ahead_m) of the furthest arclength
-  reached in the episode (mjquad.task.step). The thesis does not say; over the whole path, the
-  closest point jumps between distant parts of a path that pass near each other, and a policy
-  learns to hover there.
+  reached in the episode, and no further than the next waypoint not yet passed
+  (mjquad.task.step). The thesis does not say; over the whole path, the closest point jumps
+  between distant parts of a path that pass near each other, and a policy learns to hover there;
+  without the waypoint cap it learns to skip a hairpin's waypoint for the way back beside it.
+- p (progress_m) is the arclength gained beyond the furthest reached in the episode, >= 0
+  (mjquad.task.step): with a signed step-to-step difference, the weights of eq. 4.2 can pay more
+  for a step forward than they take back for the same step back, and swaying in place pays.
 - r_C (eq. 4.12) is 1 on any crash: obstacle collision, too far from the guiding path, out of
   the scene bounds, or a non-finite state; a non-finite state zeroes every other term.
 """

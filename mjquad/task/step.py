@@ -105,14 +105,28 @@ def context_sdf(context: TaskContext, track_id, points, xp=np):
     return sdf_value(context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, points, xp)
 
 
-def _guidance(config: TaskConfig, context: TaskContext, track_id, position_m,
+def _path_search_range(config: TaskConfig, bank: TrackBank, track_id, next_waypoint,
+                       furthest_arclength_m, xp):
+    """Arclengths (lo, hi), each (N,), between which the closest guiding-path point is sought:
+    TaskConfig.path_search_behind_m behind to path_search_ahead_m ahead of the furthest one
+    reached, and no further than the next waypoint not yet passed. Without that cap a flight
+    that turns short of a hairpin's waypoint (racing_0's fifth) joins the way back 0.5 m away
+    and is paid for the whole path without ever passing the rest of its waypoints in order."""
+    index = xp.clip(next_waypoint, 0, bank.waypoint_count[track_id] - 1)
+    remaining = next_waypoint < bank.waypoint_count[track_id]
+    ahead = furthest_arclength_m + config.path_search_ahead_m
+    hi = xp.where(remaining, xp.minimum(ahead, bank.waypoint_arclength_m[track_id, index]), ahead)
+    # Never below the furthest point reached (a start placed past the cap), so the range holds it.
+    return furthest_arclength_m - config.path_search_behind_m, xp.maximum(hi, furthest_arclength_m)
+
+
+def _guidance(config: TaskConfig, context: TaskContext, track_id, next_waypoint, position_m,
               furthest_arclength_m, xp, nthread=1):
-    """Closest guiding-path point around the arclength furthest_arclength_m (N,) (TaskConfig.
-    path_search_behind_m, path_search_ahead_m), and the furthest visible one, for each
-    environment."""
+    """Closest guiding-path point in the search range (_path_search_range) and the furthest
+    visible one, for each environment."""
     path = track_path(context.bank, track_id)  # (N, Pmax, ...)
-    search = (furthest_arclength_m - config.path_search_behind_m,
-              furthest_arclength_m + config.path_search_ahead_m)
+    search = _path_search_range(config, context.bank, track_id, next_waypoint,
+                                furthest_arclength_m, xp)
     _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp, search)
     visible_m = None
     if xp is np and context.trunks is None:
@@ -191,8 +205,8 @@ def begin_episodes(config: TaskConfig, context: TaskContext, start: EpisodeStart
     physics = PhysicsState(start.position_m, start.quaternion, start.velocity_mps,
                            start.body_rates_radps, start.rotor_speeds_radps)
     rotation = rotation_matrix_from_quaternion(physics.quaternion, xp)
-    arclength_m, _, visible_m = _guidance(config, context, start.track_id, physics.position_m,
-                                          start.arclength_m, xp, nthread)
+    arclength_m, _, visible_m = _guidance(config, context, start.track_id, start.next_waypoint,
+                                          physics.position_m, start.arclength_m, xp, nthread)
     next_waypoint_m, _ = _next_waypoint_position(context.bank, start.track_id, start.next_waypoint,
                                                  xp)
     observation, _, _ = _observe(config, context, physics, rotation, next_waypoint_m, visible_m,
@@ -231,8 +245,9 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
     rotation = rotation_matrix_from_quaternion(physics.quaternion, xp)  # (N, 3, 3)
     # Searching around the furthest arclength reached, not the last one, keeps the estimate
     # from sliding backwards step by step (along a hairpin's other leg, say).
-    arclength_m, distance_m, visible_m = _guidance(config, context, track_id, physics.position_m,
-                                                   state.furthest_arclength_m, xp, nthread)
+    arclength_m, distance_m, visible_m = _guidance(config, context, track_id, state.next_waypoint,
+                                                   physics.position_m, state.furthest_arclength_m,
+                                                   xp, nthread)
 
     # Waypoint passing (eq. 3.20), only while a waypoint is left.
     waypoint_m, waypoint_index = _next_waypoint_position(bank, track_id, state.next_waypoint, xp)
@@ -272,7 +287,11 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
 
     speed_mps = xp.linalg.norm(physics.velocity_mps, axis=-1)
     terms = reward_terms(
-        progress_m=arclength_m - state.prev_arclength_m,
+        # New ground only: with the signed step-to-step difference the weights of eq. 4.2
+        # (speed, yaw, distance to the path) can pay more for a step forward than they take
+        # back for the same step back, so swaying in place earns progress (a racing_0 policy
+        # hovering near its path's end was paid 109-478 in 10 s this way).
+        progress_m=xp.maximum(arclength_m - state.furthest_arclength_m, 0.0),
         arclength_m=arclength_m,
         distance_to_path_m=distance_m,
         d_gp_max_m=config.d_gp_max_m,

@@ -46,6 +46,7 @@ class TrackBank(NamedTuple):
     waypoint_directions: object  # (T, Kmax, 3) unit passing directions
     waypoint_tolerances_m: object  # (T, Kmax)
     waypoint_count: object  # (T,) int32
+    waypoint_arclength_m: object  # (T, Kmax) guiding-path arclength of each waypoint
     path: PathArrays  # guiding paths, (T, Pmax, ...) per field
     path_length_m: object  # (T,)
     checkpoint_spacing_m: object  # () m between checkpoints
@@ -84,6 +85,18 @@ def track_path(bank: TrackBank, track_id) -> PathArrays:
     return PathArrays(*(field[track_id] for field in bank.path))
 
 
+def _waypoint_arclengths(path: PathArrays, waypoints_m):
+    """Arclength (K,) of each waypoint (K, 3) on one path: the closest point at or after the
+    previous waypoint's, so that a path passing a waypoint twice (racing_0's second leg runs
+    0.8 m beside its last) gives each the visit in its turn."""
+    arclengths, previous = [], 0.0
+    for waypoint in waypoints_m:
+        _, s, _ = closest_point_on_path(path, waypoint, arclength_range_m=(previous, np.inf))
+        previous = float(s)
+        arclengths.append(previous)
+    return np.asarray(arclengths)
+
+
 def _checkpoints_of(track, path: PathArrays, waypoint_arclength, spacing_m: float):
     """Arclengths, positions, headings and next waypoints of one track's checkpoints (NumPy)."""
     last_waypoint_s = float(waypoint_arclength[-1])
@@ -118,7 +131,7 @@ def build_track_bank(tracks: Sequence, checkpoint_spacing_m: float = 1.0) -> Tra
     k_max = max(len(track.waypoint_positions) for track in tracks)
     p_max = max(len(track.guiding_path) for track in tracks)
 
-    waypoints, directions, tolerances, counts, paths, checkpoints = [], [], [], [], [], []
+    waypoints, directions, tolerances, counts, paths, checkpoints, arclengths = ([] for _ in range(7))
     for track in tracks:
         wp = np.asarray(track.waypoint_positions, dtype=np.float64)  # (K, 3)
         wd = np.asarray(track.waypoint_directions, dtype=np.float64)
@@ -132,7 +145,8 @@ def build_track_bank(tracks: Sequence, checkpoint_spacing_m: float = 1.0) -> Tra
         path_points = pad_path(np.asarray(track.guiding_path, dtype=np.float64), p_max)
         path = path_arrays(path_points)
         paths.append(path_points)
-        _, waypoint_s, _ = closest_point_on_path(path, wp)  # (K,)
+        waypoint_s = _waypoint_arclengths(path, wp)  # (K,)
+        arclengths.append(np.concatenate([waypoint_s, np.repeat(waypoint_s[-1:], pad)]))
         checkpoints.append(_checkpoints_of(track, path, waypoint_s, checkpoint_spacing_m))
 
     c_max = max(len(position) for position, _, _ in checkpoints)
@@ -147,6 +161,7 @@ def build_track_bank(tracks: Sequence, checkpoint_spacing_m: float = 1.0) -> Tra
         waypoint_directions=np.stack(directions),
         waypoint_tolerances_m=np.stack(tolerances),
         waypoint_count=np.asarray(counts, dtype=np.int32),
+        waypoint_arclength_m=np.stack(arclengths),
         path=path,
         path_length_m=np.asarray(path.cum_len[:, -1]),
         checkpoint_spacing_m=np.asarray(float(checkpoint_spacing_m)),
