@@ -110,7 +110,7 @@ def _path_search_range(config: TaskConfig, bank: TrackBank, track_id, next_waypo
     """Arclengths (lo, hi), each (N,), between which the closest guiding-path point is sought:
     TaskConfig.path_search_behind_m behind to path_search_ahead_m ahead of the furthest one
     reached, and no further than the next waypoint not yet passed. Without that cap a flight
-    that turns short of a hairpin's waypoint (racing_0's fifth) joins the way back 0.5 m away
+    that misses a hairpin's waypoint (racing_0's fifth) is measured on the way back 0.5 m away
     and is paid for the whole path without ever passing the rest of its waypoints in order."""
     index = xp.clip(next_waypoint, 0, bank.waypoint_count[track_id] - 1)
     remaining = next_waypoint < bank.waypoint_count[track_id]
