@@ -15,6 +15,7 @@ from mjquad.task.checkpoints import (
     sample_episode_starts,
 )
 from mjquad.task.tracks import TrackBankError, build_track_bank
+from mjquad.track import list_tracks, load_track
 
 HOVER = 1700.0  # rad/s, any value: it is only copied around
 
@@ -63,8 +64,21 @@ def test_waypoint_arclengths_take_each_visit_of_a_revisited_point_in_turn():
     loop = make_track("loop", [[0, 0, 1], [4, 0, 1], [4, 2, 1], [2, 2, 1], [2, 0, 1], [2, -2, 1]],
                       [[2, 0, 1], [4, 2, 1], [2, 0, 1], [2, -2, 1]])
     bank = build_track_bank([loop, STRAIGHT])
-    np.testing.assert_allclose(bank.waypoint_arclength_m[0], [2.0, 6.0, 10.0, 12.0])
-    np.testing.assert_allclose(bank.waypoint_arclength_m[1], [5.5, 5.5, 5.5, 5.5])  # padded
+    # Then the path's end, for after the last waypoint and for the padding.
+    np.testing.assert_allclose(bank.progress_limit_m[0], [2.0, 6.0, 10.0, 12.0, 12.0])
+    np.testing.assert_allclose(bank.progress_limit_m[1], [5.5, 5.5, 5.5, 5.5, 5.5])
+
+
+@pytest.mark.parametrize("scene", ["forest", "office", "racing", "obstacle_course"])
+def test_checkpoint_starts_lie_within_their_progress_limit(scene):
+    """The path search ends at the next waypoint's arclength (mjquad.task.step): a checkpoint
+    start must not lie past it, or the search range would not hold the start."""
+    bank = build_track_bank([load_track(name, validate=False) for name in list_tracks(scene)])
+    for track in range(bank.num_tracks):
+        count = int(bank.checkpoint_count[track])
+        start_m = float(bank.checkpoint_spacing_m) * np.arange(1, count + 1)
+        limit_m = bank.progress_limit_m[track, bank.checkpoint_next_waypoint[track, :count]]
+        assert np.all(start_m <= limit_m + 1e-9)
 
 
 def test_bank_rejects_mixed_scenes_and_too_short_paths():

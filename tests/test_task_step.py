@@ -20,16 +20,22 @@ STEP_M = 0.04  # scripted flight: 4 m/s at 100 Hz
 HOVER = 1700.0
 
 
+def synthetic_track(name, guiding_path, waypoints, directions, tolerances_m):
+    """A track starting at rest at the path's first point, facing +x."""
+    return types.SimpleNamespace(
+        name=name, scene="synthetic", start_position=np.asarray(guiding_path[0], float),
+        start_yaw_rad=0.0, start_velocity=np.zeros(3),
+        waypoint_positions=np.asarray(waypoints, float),
+        waypoint_directions=np.asarray(directions, float),
+        waypoint_tolerances_m=np.asarray(tolerances_m, float),
+        guiding_path=np.asarray(guiding_path, float), train=True, eval=True)
+
+
 def trunk_world(track=None):
     """A straight 20 m track along +x at 1 m height (or `track`) and a vertical trunk standing
     on it."""
-    track = track or types.SimpleNamespace(
-        name="line", scene="synthetic", start_position=np.array([0.0, 0.0, 1.0]),
-        start_yaw_rad=0.0, start_velocity=np.zeros(3),
-        waypoint_positions=np.array([[5.0, 0, 1], [20.0, 0, 1]]),
-        waypoint_directions=np.array([[1.0, 0, 0], [1.0, 0, 0]]),
-        waypoint_tolerances_m=np.array([1.0, 1.0]),
-        guiding_path=np.array([[0.0, 0, 1], [10.0, 0, 1], [20.0, 0, 1]]), train=True, eval=True)
+    track = track or synthetic_track("line", [[0, 0, 1], [10, 0, 1], [20, 0, 1]],
+                                     [[5, 0, 1], [20, 0, 1]], [[1, 0, 0], [1, 0, 0]], [1.0, 1.0])
     origin, spacing = np.array([-2.0, -3.0, -1.0]), 0.1
     axes = [origin[i] + spacing * np.arange(n) for i, n in enumerate((241, 61, 41))]
     x, y, _ = np.meshgrid(*axes, indexing="ij")
@@ -60,6 +66,18 @@ def physics_at(x_m, speed_mps=4.0):
 
 
 NO_HITS = np.full((1, 144), -1.0)
+
+
+def fly_positions(config, context, positions):
+    """Step the task through the given positions (4 m/s along +x, level); the step results."""
+    state, _ = begin_episodes(config, context, start_at(positions[0]), NO_HITS, 5.0)
+    store = initial_checkpoint_store(context.bank, 1, HOVER)
+    results = []
+    for position in positions[1:]:
+        physics = physics_at(0.0)._replace(position_m=np.array([position], dtype=float))
+        results.append(task_step(config, context, state, physics, NO_HITS, store, np.zeros(1)))
+        state = results[-1].state
+    return results
 
 
 def scripted_flight(config, context, xp, step_fn=task_step, max_steps=400):
@@ -142,22 +160,12 @@ def test_progress_keeps_to_the_leg_it_is_on_where_the_path_folds_back():
     """A path out 6 m along +x and back 1.6 m beside itself: flying out 0.9 m off the outbound
     leg, nearer the return leg, progress follows the flight (the whole-path search would put it
     at 6 + 1.6 + 3 = 10.6 m at x = 3 and pay for the jump)."""
-    fold = types.SimpleNamespace(
-        name="fold", scene="synthetic", start_position=np.array([0.0, 0.0, 1.0]),
-        start_yaw_rad=0.0, start_velocity=np.zeros(3),
-        waypoint_positions=np.array([[6.0, 0, 1], [0.0, 1.6, 1]]),
-        waypoint_directions=np.array([[1.0, 0, 0], [-1.0, 0, 0]]),
-        waypoint_tolerances_m=np.array([1.0, 1.0]),
-        guiding_path=np.array([[0.0, 0, 1], [6.0, 0, 1], [6.0, 1.6, 1], [0.0, 1.6, 1]]),
-        train=True, eval=True)
+    fold = synthetic_track("fold", [[0, 0, 1], [6, 0, 1], [6, 1.6, 1], [0, 1.6, 1]],
+                           [[6, 0, 1], [0, 1.6, 1]], [[1, 0, 0], [-1, 0, 0]], [1.0, 1.0])
     config = default_task_config(observation="privileged")  # no yaw factor in the progress
-    context = trunk_world(fold)
-    state, _ = begin_episodes(config, context, start_at([0.0, 0.0, 1.0]), NO_HITS, 5.0)
-    store = initial_checkpoint_store(context.bank, 1, HOVER)
-    for k in range(1, 76):  # to x = 3 m
-        physics = physics_at(k * STEP_M)._replace(position_m=np.array([[k * STEP_M, 0.9, 1.0]]))
-        result = task_step(config, context, state, physics, NO_HITS, store, np.zeros(1))
-        state = result.state
+    positions = [[0.0, 0.0, 1.0]] + [[k * STEP_M, 0.9, 1.0] for k in range(1, 76)]  # to x = 3 m
+    results = fly_positions(config, trunk_world(fold), positions)
+    for k, result in enumerate(results, start=1):
         assert result.info["arclength_m"][0] == pytest.approx(k * STEP_M)
         assert result.info["distance_to_path_m"][0] == pytest.approx(0.9)
         # 150 * 0.04 m * (1 - 0.9 / 2).
@@ -165,26 +173,8 @@ def test_progress_keeps_to_the_leg_it_is_on_where_the_path_folds_back():
     assert not bool(result.termination.terminated[0])
 
 
-def fly_positions(config, context, positions):
-    """Step the task through the given positions (4 m/s along +x, level); the step results."""
-    state, _ = begin_episodes(config, context, start_at(positions[0]), NO_HITS, 5.0)
-    store = initial_checkpoint_store(context.bank, 1, HOVER)
-    results = []
-    for position in positions[1:]:
-        physics = physics_at(0.0)._replace(position_m=np.array([position], dtype=float))
-        results.append(task_step(config, context, state, physics, NO_HITS, store, np.zeros(1)))
-        state = results[-1].state
-    return results
-
-
-HAIRPIN = types.SimpleNamespace(
-    name="hairpin", scene="synthetic", start_position=np.array([0.0, 0.0, 1.0]),
-    start_yaw_rad=0.0, start_velocity=np.zeros(3),
-    waypoint_positions=np.array([[6.0, 0, 1], [0.0, 0.5, 1]]),
-    waypoint_directions=np.array([[1.0, 0, 0], [-1.0, 0, 0]]),
-    waypoint_tolerances_m=np.array([0.3, 1.0]),
-    guiding_path=np.array([[0.0, 0, 1], [6.0, 0, 1], [6.0, 0.5, 1], [0.0, 0.5, 1]]),
-    train=True, eval=True)
+HAIRPIN = synthetic_track("hairpin", [[0, 0, 1], [6, 0, 1], [6, 0.5, 1], [0, 0.5, 1]],
+                          [[6, 0, 1], [0, 0.5, 1]], [[1, 0, 0], [-1, 0, 0]], [0.3, 1.0])
 
 
 def test_progress_stops_at_a_waypoint_not_yet_passed():

@@ -111,13 +111,12 @@ def _path_search_range(config: TaskConfig, bank: TrackBank, track_id, next_waypo
     TaskConfig.path_search_behind_m behind to path_search_ahead_m ahead of the furthest one
     reached, and no further than the next waypoint not yet passed. Without that cap a flight
     that misses a hairpin's waypoint (racing_0's fifth) is measured on the way back 0.5 m away
-    and is paid for the whole path without ever passing the rest of its waypoints in order."""
-    index = xp.clip(next_waypoint, 0, bank.waypoint_count[track_id] - 1)
-    remaining = next_waypoint < bank.waypoint_count[track_id]
-    ahead = furthest_arclength_m + config.path_search_ahead_m
-    hi = xp.where(remaining, xp.minimum(ahead, bank.waypoint_arclength_m[track_id, index]), ahead)
-    # Never below the furthest point reached (a start placed past the cap), so the range holds it.
-    return furthest_arclength_m - config.path_search_behind_m, xp.maximum(hi, furthest_arclength_m)
+    and is paid for the whole path without ever passing the rest of its waypoints in order.
+    The furthest point reached never lies past the cap: checkpoint starts count the waypoints
+    behind them as passed (tests/test_task_checkpoints.py), so the range always holds it."""
+    hi = xp.minimum(furthest_arclength_m + config.path_search_ahead_m,
+                    bank.progress_limit_m[track_id, next_waypoint])
+    return furthest_arclength_m - config.path_search_behind_m, hi
 
 
 def _guidance(config: TaskConfig, context: TaskContext, track_id, next_waypoint, position_m,

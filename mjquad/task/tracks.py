@@ -46,7 +46,9 @@ class TrackBank(NamedTuple):
     waypoint_directions: object  # (T, Kmax, 3) unit passing directions
     waypoint_tolerances_m: object  # (T, Kmax)
     waypoint_count: object  # (T,) int32
-    waypoint_arclength_m: object  # (T, Kmax) guiding-path arclength of each waypoint
+    # (T, Kmax + 1) arclength up to which progress is measured while waypoint k is the next
+    # one: waypoint k's own arclength; from k = waypoint count on, the path's end.
+    progress_limit_m: object
     path: PathArrays  # guiding paths, (T, Pmax, ...) per field
     path_length_m: object  # (T,)
     checkpoint_spacing_m: object  # () m between checkpoints
@@ -131,7 +133,7 @@ def build_track_bank(tracks: Sequence, checkpoint_spacing_m: float = 1.0) -> Tra
     k_max = max(len(track.waypoint_positions) for track in tracks)
     p_max = max(len(track.guiding_path) for track in tracks)
 
-    waypoints, directions, tolerances, counts, paths, checkpoints, arclengths = ([] for _ in range(7))
+    waypoints, directions, tolerances, counts, paths, checkpoints, progress_limits = ([] for _ in range(7))
     for track in tracks:
         wp = np.asarray(track.waypoint_positions, dtype=np.float64)  # (K, 3)
         wd = np.asarray(track.waypoint_directions, dtype=np.float64)
@@ -146,7 +148,7 @@ def build_track_bank(tracks: Sequence, checkpoint_spacing_m: float = 1.0) -> Tra
         path = path_arrays(path_points)
         paths.append(path_points)
         waypoint_s = _waypoint_arclengths(path, wp)  # (K,)
-        arclengths.append(np.concatenate([waypoint_s, np.repeat(waypoint_s[-1:], pad)]))
+        progress_limits.append(np.concatenate([waypoint_s, np.full(pad + 1, path.cum_len[-1])]))
         checkpoints.append(_checkpoints_of(track, path, waypoint_s, checkpoint_spacing_m))
 
     c_max = max(len(position) for position, _, _ in checkpoints)
@@ -161,7 +163,7 @@ def build_track_bank(tracks: Sequence, checkpoint_spacing_m: float = 1.0) -> Tra
         waypoint_directions=np.stack(directions),
         waypoint_tolerances_m=np.stack(tolerances),
         waypoint_count=np.asarray(counts, dtype=np.int32),
-        waypoint_arclength_m=np.stack(arclengths),
+        progress_limit_m=np.stack(progress_limits),
         path=path,
         path_length_m=np.asarray(path.cum_len[:, -1]),
         checkpoint_spacing_m=np.asarray(float(checkpoint_spacing_m)),
