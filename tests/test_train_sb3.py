@@ -47,6 +47,11 @@ def test_sb3_ppo_learns_point_reach_and_exports_the_same_policy(tmp_path):
     assert after > before + 6.0, (before, after)
     assert [steps for steps, _ in updates] == [N_ENVS * 128 * (i + 1) for i in range(6)]
     assert updates[-1][1]["episode/success"] > 0.5 and "episode/reward/progress" in updates[-1][1]
+    # Update statistics under the JAX trainer's names, from the second rollout on (after an update).
+    assert "loss/value" not in updates[0][1]
+    for _, scalars in updates[1:]:
+        assert scalars["loss/value"] > 0 and scalars["loss/entropy"] > 0 and 0 <= scalars["loss/clip_fraction"] <= 1
+        assert np.isfinite([scalars["loss/policy"], scalars["loss/approx_kl"]]).all()
 
     # The file's NumPy policy equals SB3's own deterministic action, VecNormalize included.
     venv = model.get_env()

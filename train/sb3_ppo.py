@@ -18,6 +18,7 @@ from typing import Callable
 import numpy as np
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 from torch import nn
 
@@ -27,6 +28,11 @@ from mjquad_train.checkpoint import CheckpointError
 ACTIVATION_MODULES = {"relu": nn.ReLU, "tanh": nn.Tanh}
 # Metrics reported at the last step of an episode rather than summed over it.
 FINAL_VALUE_METRICS = ("success", "speed", "waypoints")
+# SB3's update statistics under the JAX trainer's names, so both runs log the same scalars.
+# SB3 records the entropy term of the loss, which is minus the mean entropy.
+UPDATE_STATISTICS = {"train/policy_gradient_loss": ("loss/policy", 1.0), "train/value_loss": ("loss/value", 1.0),
+                     "train/entropy_loss": ("loss/entropy", -1.0), "train/approx_kl": ("loss/approx_kl", 1.0),
+                     "train/clip_fraction": ("loss/clip_fraction", 1.0)}
 
 
 @dataclass
@@ -265,6 +271,10 @@ class EpisodeLogCallback(BaseCallback):
         scalars.update({name: total / self._count for name, total in self._finished.items()} if self._count else {})
         scalars["steps_per_s"] = (self.num_timesteps - self._clock_steps) / max(now - self._clock, 1e-9)
         scalars["learning_rate"] = float(self.model.lr_schedule(self.model._current_progress_remaining))
+        # SB3 logs the previous update's statistics after this callback, so they are still here.
+        recorded = self.model.logger.name_to_value
+        scalars.update({name: sign * float(recorded[key]) for key, (name, sign) in UPDATE_STATISTICS.items()
+                        if key in recorded})
         self._clock, self._clock_steps = now, self.num_timesteps
         self._finished, self._count = {}, 0
         if self.on_update is not None:
@@ -279,5 +289,8 @@ def train_sb3(model: PPO, config: SB3Config, on_update=None, checkpoint=None, ch
     remaining = config.total_timesteps - model.num_timesteps
     if remaining > 0:
         callback = EpisodeLogCallback(on_update, checkpoint, checkpoint_every_steps)
+        # Our callback writes the logs; SB3's default logger would leave an empty folder in the
+        # system's temporary directory on every call.
+        model.set_logger(Logger(folder=None, output_formats=[]))
         model.learn(remaining, callback=callback, reset_num_timesteps=model.num_timesteps == 0)
     return model
