@@ -1,0 +1,17 @@
+"""The shipped perception-aware policy of each scene family's track 0 still finishes its track in
+at least 90 % of 30 evaluation runs (the bar of policies/README.md), so that a change of the task,
+the observation or the physics that breaks them cannot land unnoticed."""
+
+import pytest
+
+from mjquad.evaluation.evaluate import evaluate
+from mjquad.paths import policies_dir
+
+FAMILY_TRACKS = ("forest_0", "office_0", "racing_0", "obstacle_course_0")
+
+
+@pytest.mark.parametrize("track", FAMILY_TRACKS)
+def test_shipped_policy_finishes_its_track_in_at_least_90_percent_of_30_runs(track):
+    summary = evaluate(str(policies_dir() / f"{track}.npz"), track, runs=30, nthread=2).summary
+    assert summary.runs == 30
+    assert summary.success_rate >= 0.9, (track, summary.success_rate, summary.crashes[:3])
