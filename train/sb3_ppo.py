@@ -271,7 +271,7 @@ class EpisodeLogCallback(BaseCallback):
         scalars.update({name: total / self._count for name, total in self._finished.items()} if self._count else {})
         scalars["steps_per_s"] = (self.num_timesteps - self._clock_steps) / max(now - self._clock, 1e-9)
         scalars["learning_rate"] = float(self.model.lr_schedule(self.model._current_progress_remaining))
-        # SB3 logs the previous update's statistics after this callback, so they are still here.
+        # SB3 writes out and clears the previous update's statistics after this callback.
         recorded = self.model.logger.name_to_value
         scalars.update({name: sign * float(recorded[key]) for key, (name, sign) in UPDATE_STATISTICS.items()
                         if key in recorded})
