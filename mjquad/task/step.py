@@ -285,12 +285,10 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
         config, context, physics, rotation, next_waypoint_m, visible_m, depths_m, xp)
 
     speed_mps = xp.linalg.norm(physics.velocity_mps, axis=-1)
+    furthest_arclength_m = xp.maximum(state.furthest_arclength_m, arclength_m)
     terms = reward_terms(
-        # New ground only: with the signed step-to-step difference the weights of eq. 4.2
-        # (speed, yaw, distance to the path) can pay more for a step forward than they take
-        # back for the same step back, so swaying in place earns progress (a racing_0 policy
-        # hovering near its path's end was paid 109-478 in 10 s this way).
-        progress_m=xp.maximum(arclength_m - state.furthest_arclength_m, 0.0),
+        # New ground only, never negative (why: mjquad.task.reward's module docstring).
+        progress_m=furthest_arclength_m - state.furthest_arclength_m,
         arclength_m=arclength_m,
         distance_to_path_m=distance_m,
         d_gp_max_m=config.d_gp_max_m,
@@ -331,7 +329,7 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
         next_waypoint=next_waypoint,
         prev_position_m=physics.position_m,
         prev_arclength_m=arclength_m,
-        furthest_arclength_m=xp.maximum(state.furthest_arclength_m, arclength_m),
+        furthest_arclength_m=furthest_arclength_m,
         step_count=step_count,
         speed_limit_mps=state.speed_limit_mps,
     )
