@@ -7,6 +7,7 @@ figure is the device's, without host round trips.
   python bench/bench_mjx_env.py --envs 1024 4096 16384 65536 --steps 200
   python bench/bench_mjx_env.py --envs 64 --steps 5            # a quick CPU check
   python bench/bench_mjx_env.py --observation no_depth         # the same without ray casts
+  python bench/bench_mjx_env.py --env-id MjQuad-MixedRandom-v0 --num-variants 2048 --processes 16
 """
 
 from __future__ import annotations
@@ -30,8 +31,13 @@ def parse_args():
     parser.add_argument("--steps", type=int, default=200, help="timed control steps per batch size")
     parser.add_argument("--env-id", default="MjQuad-Forest-v0", help="environment ID")
     parser.add_argument("--track", default=None, help="track of the ID's scene (default: its _0)")
-    parser.add_argument("--observation", default="depth", choices=["depth", "no_depth"],
+    parser.add_argument("--observation", default="depth",
+                        choices=["depth", "depth_heading", "no_depth"],
                         help="observation variant; no_depth skips the ray casts (for comparison)")
+    parser.add_argument("--num-variants", type=int, default=None,
+                        help="procedural IDs (ForestRandom, MixedRandom): variants in the bank")
+    parser.add_argument("--processes", type=int, default=None,
+                        help="procedural IDs: worker processes drawing the variants not cached")
     parser.add_argument("--repeats", type=int, default=2,
                         help="timed runs per batch size (the best is kept)")
     parser.add_argument("--seed", type=int, default=0)
@@ -106,7 +112,10 @@ def main():
     print(f"device: {jax.devices()[0].device_kind} ({jax.default_backend()}), "
           f"{len(jax.devices())} device(s)")
     print(versions())
-    env = make_env(args.env_id, track=args.track, observation=args.observation)
+    procedural = {name: value for name, value in
+                  (("num_variants", args.num_variants), ("processes", args.processes))
+                  if value is not None}
+    env = make_env(args.env_id, track=args.track, observation=args.observation, **procedural)
     names = env.track_names
     shown = names if len(names) <= 8 else f"{names[:3]} ... ({len(names)} tracks)"
     print(f"env: {args.env_id}, tracks {shown}, depth rays: {env.depth_caster}, "

@@ -2,10 +2,13 @@
 
   mjquad eval    --policy P --track T [--runs 30] [--seed S] [--out DIR]
   mjquad compare [--tracks T ...] [--methods M ...] [--runs 30] [--out DIR]
-  mjquad generalize --policy P [P ...] [--forests 100] [--tracks T ...] [--out DIR]
+  mjquad generalize --policy P [P ...] [--forests 100] [--family MixedRandom] [--tracks T ...]
+                    [--out DIR]
   mjquad render  --policy P --track T -o flight.mp4 [--plot traj.png]
   mjquad demo    [--out DIR]
   mjquad train   ...   (the trainer, mjquad_train.cli)
+  mjquad view    --policy P --track T             (a live window; needs a display)
+  mjquad export  --onnx P.npz -o policy.onnx
 
 P is a policy .npz file or a baseline name ("polynomial"). Rendering needs an OpenGL context:
 `import mjquad` selects headless EGL on Linux machines without a display (see mjquad/__init__.py).
@@ -71,6 +74,9 @@ def _add_generalize(subparsers) -> None:
                         help="policy .npz files or baseline names (polynomial)")
     parser.add_argument("--forests", type=int, default=100, help="held-out forests (default 100)")
     parser.add_argument("--forest-runs", type=int, default=1, help="runs per forest (default 1)")
+    parser.add_argument("--family", default="ForestRandom", choices=["ForestRandom", "MixedRandom"],
+                        help="procedural family of the held-out variants: ForestRandom "
+                             "(default) or MixedRandom (leaning trunks, ceilings, any heading)")
     parser.add_argument("--tracks", nargs="*", default=[], help="further tracks to fly")
     parser.add_argument("--track-runs", type=int, default=10, help="runs per track (default 10)")
     _add_seed_out_threads(parser, "folder for generalization.md and .csv")
@@ -83,7 +89,7 @@ def run_generalize(args) -> int:
 
     rows = generalization_table(args.policy, args.forests, args.forest_runs, args.tracks,
                                 args.track_runs, seed=args.seed, nthread=args.threads,
-                                processes=os.cpu_count())
+                                processes=os.cpu_count(), family=args.family)
     print(markdown_rows(rows), end="")
     if args.out is not None:
         print("wrote " + ", ".join(str(path) for path in write_generalization(args.out, rows)))
@@ -168,6 +174,30 @@ def run_render(args) -> int:
     return 0
 
 
+def _add_view(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "view", help="watch a flight live in MuJoCo's viewer (needs a display)",
+        description="One evaluation run (as in eval: track start, drag drawn from --seed) in "
+                    "MuJoCo's passive viewer at real speed, the camera behind the drone.")
+    parser.add_argument("--policy", required=True, help="policy .npz file or baseline name")
+    parser.add_argument("--track", required=True, help="track name or .yaml path")
+    parser.add_argument("--seconds", type=float, help="stop after this much flight time")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.set_defaults(func=run_view)
+
+
+def run_view(args) -> int:
+    from mjquad.render import view_flight
+    from mjquad.viewer import NoDisplayError
+
+    try:
+        log = view_flight(args.policy, args.track, seed=args.seed, max_seconds=args.seconds)
+    except NoDisplayError as error:
+        return _fail(str(error))
+    print(f"{log.pilot} on {log.track}: {log.outcome[0]} after {log.time_s[log.end_step[0]]:.2f} s")
+    return 0
+
+
 def _add_demo(subparsers) -> None:
     parser = subparsers.add_parser(
         "demo", help="fly the shipped forest policy: evaluation row, video and plot")
@@ -210,6 +240,26 @@ def run_demo(args) -> int:
     return 0
 
 
+def _add_export(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "export", help="write a policy file as an ONNX graph (normalization and clipping inside)",
+        description="The graph maps the raw observation (batch, obs_size) float32 to the action "
+                    "(batch, 4) exactly as the NumPy inference (mjquad.policy) does; see "
+                    "mjquad/onnx_export.py.")
+    parser.add_argument("--onnx", required=True, type=Path, metavar="POLICY.npz",
+                        help="policy .npz file to export")
+    parser.add_argument("-o", "--output", type=Path, help="ONNX file (default: POLICY.onnx)")
+    parser.set_defaults(func=run_export)
+
+
+def run_export(args) -> int:
+    from mjquad.onnx_export import export_onnx
+
+    output = args.output if args.output is not None else args.onnx.with_suffix(".onnx")
+    print(f"wrote {export_onnx(args.onnx, output)}")
+    return 0
+
+
 def _add_train(subparsers) -> None:
     parser = subparsers.add_parser("train", help="train a policy (JAX PPO on MJX or SB3 PPO)",
                                    add_help=True)
@@ -230,10 +280,12 @@ def _fail(message: str) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add eval, compare, generalize, render, demo and train to the `mjquad` command."""
+    """Add eval, compare, generalize, render, view, demo, train and export to the `mjquad` command."""
     _add_eval(subparsers)
     _add_compare(subparsers)
     _add_generalize(subparsers)
     _add_render(subparsers)
+    _add_view(subparsers)
     _add_demo(subparsers)
     _add_train(subparsers)
+    _add_export(subparsers)

@@ -21,12 +21,12 @@ torch. The file holds (format version `FORMAT_VERSION`):
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from mjquad.fileio import UnreadableFileError, atomic_write, read_npz
 
 FORMAT_VERSION = 1
 
@@ -99,6 +99,11 @@ class Policy:
         self._inv_std = (1.0 / np.sqrt(self.obs_var + np.float32(self.obs_epsilon))).astype(np.float32)
         self._clip = np.float32(self.obs_clip)
         self._activation = ACTIVATIONS[self.activation]
+
+    @property
+    def obs_inv_std(self) -> np.ndarray:
+        """1 / sqrt(obs_var + obs_epsilon) (obs_size,) float32, as act() multiplies by it."""
+        return self._inv_std
 
     @property
     def obs_size(self) -> int:
@@ -180,12 +185,11 @@ class Policy:
         path = Path(path)
         source = str(path)
         try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {key: data[key] for key in data.files}
+            arrays = read_npz(path, "policy .npz file")
         except FileNotFoundError:
             raise PolicyFormatError(f"{source}: no such policy file") from None
-        except Exception as error:  # a truncated or foreign file: zipfile, pickle or header errors
-            raise PolicyFormatError(f"{source}: not a readable policy .npz file ({error})") from None
+        except (OSError, UnreadableFileError) as error:
+            raise PolicyFormatError(str(error)) from None
 
         def get(name):
             if name not in arrays:
@@ -224,15 +228,5 @@ class Policy:
 
 def write_npz_atomic(path, arrays: dict) -> None:
     """Write `arrays` as an uncompressed .npz so that `path` is either the old file or the complete new one."""
-    path = Path(path)
-    handle, temp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as temp_file:
-            np.savez(temp_file, **arrays)
-            temp_file.flush()
-            os.fsync(temp_file.fileno())
-        os.replace(temp_name, path)
-    except BaseException:
-        if os.path.exists(temp_name):
-            os.remove(temp_name)
-        raise
+    with atomic_write(path, "wb") as stream:
+        np.savez(stream, **arrays)

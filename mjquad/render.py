@@ -204,6 +204,8 @@ def render_forest_variant(pilot, forest_seed: int, output=None, width: int = 480
     from mjquad.task.forest_random import variant_trunks
     from mjquad.task.world import build_task_world
 
+    if int(forest_seed) < 0:  # numpy's seed sequences take no negative entropy
+        raise ValueError(f"--forest-seed = {forest_seed}: a variant seed must be >= 0")
     pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
     variant = sample_forest_variant(int(forest_seed))
     with tempfile.TemporaryDirectory() as temporary:
@@ -213,6 +215,35 @@ def render_forest_variant(pilot, forest_seed: int, output=None, width: int = 480
         env = MjQuadEnv((), world=world)
         return _film(env, variant.track, pilot, output, width, height, fps, max_seconds, seed,
                      plot)
+
+
+def view_flight(pilot, track: str, seed: int = 0, max_seconds: float | None = None):
+    """Fly one run of `pilot` on `track` in a live window (MuJoCo's passive viewer) at real
+    speed, the guiding path and waypoints drawn. Returns the FlightLog. Closing the window lets
+    the run finish without drawing. Raises mjquad.viewer.NoDisplayError on a headless machine,
+    before anything is loaded."""
+    from mjquad.backends.mujoco_cpu import MjQuadEnv
+    from mjquad.viewer import LiveViewer, require_display
+
+    require_display()
+    pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
+    parsed = load_track(track)
+    env = MjQuadEnv([str(track)], evaluation_config(pilot))
+    body_id = env.physics.index.body_id
+    viewer = LiveViewer(env.model, env.data, body_id, 1.0 / env.config.control_dt_s)
+    with viewer.handle.lock():
+        draw_track(viewer.scene, parsed)
+
+    def show(step: int, env_now) -> None:
+        body_x = env_now.data.xmat[body_id].reshape(3, 3)[:, 0]
+        viewer.sync(heading_rad=float(np.arctan2(body_x[1], body_x[0])))
+
+    max_steps = None if max_seconds is None else int(round(max_seconds / env.config.control_dt_s))
+    try:
+        return fly(env, pilot, parsed, seed=seed, on_step=show, max_steps=max_steps)
+    finally:
+        viewer.close()
+        env.close()
 
 
 def _film(env, track, pilot, output, width, height, fps, max_seconds, seed,

@@ -72,7 +72,8 @@ def test_static_rays_equal_mj_ray_on_every_shipped_scene(scene):
         np.testing.assert_array_equal(geom, want_geom)
         hit_fraction[range_m] = np.mean(dist >= 0)
     # Hits within the range, hits beyond it (read as misses) and true misses were all compared.
-    assert 0.05 < hit_fraction[2.0] < hit_fraction[1e3]
+    # The mixed-world base scene holds only the floor in a volume 8 m high: fewer near hits.
+    assert (0.03 if scene == "mixed_random" else 0.05) < hit_fraction[2.0] < hit_fraction[1e3]
 
 
 GEOM_ZOO = """

@@ -37,11 +37,24 @@ def forest_env():
 
 def test_every_id_is_registered_and_unknown_tracks_list_the_available_ones():
     assert set(env_ids()) <= set(gymnasium.registry)
-    assert {"MjQuad-Forest-v0", "MjQuad-Office-v0", "MjQuad-Racing-v0",
-            "MjQuad-ObstacleCourse-v0", "MjQuad-ForestMulti-v0",
-            "MjQuad-ForestRandom-v0"} == set(env_ids())
+    families = {"Forest", "Office", "Racing", "ObstacleCourse", "ForestMulti", "ForestRandom",
+                "MixedRandom"}
+    assert {f"MjQuad-{family}-{version}" for family in families
+            for version in ("v0", "v1")} == set(env_ids())
     with pytest.raises(UnknownTrackError, match="available tracks: .*forest_1"):
         gymnasium.make("MjQuad-Forest-v0", track="forest_99")
+
+
+def test_versions_give_their_task_configs():
+    v0 = gymnasium.make("MjQuad-Office-v0").unwrapped.config
+    v1 = gymnasium.make("MjQuad-Office-v1", eval_mode=True).unwrapped.config
+    assert (v0.over_speed, v0.speed_limit_schedule[-1]) == ("exponential", (0.875, 20.0))
+    assert (v1.over_speed, v1.speed_limit_schedule[-1], v1.eval_mode) == (
+        "saturating", (0.6, 20.0), True)
+    vector = gymnasium.make_vec("MjQuad-Office-v1", num_envs=2,
+                                vectorization_mode="vector_entry_point")
+    assert vector.config.over_speed == "saturating"
+    vector.close()
 
 
 def test_spaces_metadata_and_both_checkers(forest_env):

@@ -15,15 +15,9 @@ import numpy as np
 import pytest
 
 import mjquad  # noqa: F401
-from mjquad.backends.mjx import (
-    MjxVectorEnv,
-    UnknownEnvIdError,
-    env_ids,
-    make_env,
-    speed_limit_mps,
-)
+from mjquad.backends.mjx import MjxVectorEnv, make_env, speed_limit_mps
 from mjquad.backends.sb3_vec import SB3VecEnvAdapter
-from mjquad.envs import UnknownTrackError
+from mjquad.envs import UnknownEnvIdError, UnknownTrackError, env_ids
 from mjquad.quad.params import load_platform
 from mjquad.task.config import default_task_config
 from mjquad.task.reward import REWARD_TERMS
@@ -168,9 +162,10 @@ def test_sb3_adapter_reports_terminal_observation_and_time_limit(vector_env):
 
 
 def test_ids_and_track_sets():
-    assert env_ids() == ["MjQuad-Forest-v0", "MjQuad-Office-v0", "MjQuad-Racing-v0",
-                         "MjQuad-ObstacleCourse-v0", "MjQuad-ForestMulti-v0",
-                         "MjQuad-ForestRandom-v0"]
+    families = ["Forest", "Office", "Racing", "ObstacleCourse", "ForestMulti", "ForestRandom",
+                "MixedRandom"]
+    assert env_ids() == [f"MjQuad-{family}-{version}" for version in ("v0", "v1")
+                         for family in families]
     with pytest.raises(UnknownEnvIdError, match="MjQuad-Forest-v0"):
         make_env("MjQuad-Desert-v0")
     with pytest.raises(UnknownTrackError, match="forest_0, forest_1"):

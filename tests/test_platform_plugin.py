@@ -37,7 +37,7 @@ def cpu_model():
 
 def test_import_registers_plugin_and_model_declares_instance(cpu_model):
     assert load_plugin().name.startswith("libmjquad_ctbr")
-    assert cpu_model.nplugin == 1 and cpu_model.plugin_statenum[0] == 7
+    assert cpu_model.nplugin == 1 and cpu_model.plugin_statenum[0] == 14
     assert list(cpu_model.actuator_plugin) == [0, 0, 0, 0]
     assert cpu_model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
     assert cpu_model.opt.timestep == 0.002
@@ -105,7 +105,8 @@ def test_forward_before_step_reset_and_copy_do_not_change_the_trajectory(cpu_mod
     assert np.array_equal(_run(cpu_model, data, commands[100:]), reference)
     mujoco.mj_resetData(cpu_model, data)
     assert data.plugin_state == pytest.approx(
-        [PLATFORM.hover_rotor_speed_rad_s] * 4 + list(PLATFORM.drag_coeff_n_s_per_m))
+        [PLATFORM.hover_rotor_speed_rad_s] * 4 + list(PLATFORM.drag_coeff_n_s_per_m)
+        + [1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
     assert np.array_equal(_run(cpu_model, data, commands), reference)
 
 

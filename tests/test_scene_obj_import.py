@@ -88,13 +88,16 @@ def test_cli_import_writes_the_scene(tmp_path):
     assert code == 0
     scene = load_scene(tmp_path / "mine.xml")
     assert scene.sdf.spacing_m == 0.2
-    np.testing.assert_allclose(scene.flight_bounds_lo, [-2.5, -2.5, -0.3], atol=1e-6)
+    # The volume starts at the ground quad, not at the pole's bottom cap 0.3 m below it.
+    np.testing.assert_allclose(scene.flight_bounds_lo, [-2.5, -2.5, 0.0], atol=1e-6)
+    np.testing.assert_allclose(scene.flight_bounds_hi, [2.5, 2.5, 2.3], atol=1e-6)
 
 
 def test_y_up_files_are_turned_z_up(tmp_path):
     path = tmp_path / "yup.obj"
     path.write_text("o tri\nv 0 0 0\nv 1 0 0\nv 0 5 -2\nf 1 2 3\n")
-    (_, vertices, _), = read_obj_objects(path, y_up=True)
+    (_, vertices, _, rgba), = read_obj_objects(path, y_up=True)
+    assert rgba is None
     np.testing.assert_allclose(vertices[2], [0.0, 2.0, 5.0])
 
 
@@ -103,6 +106,11 @@ def test_y_up_files_are_turned_z_up(tmp_path):
     ("v 0 0 0\nv 1 0 0\nv 0 1 0\n", r"bad\.obj: no faces"),
     ("v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n", r"bad\.obj: vertex 2 is not finite: \[nan, 0.0, 0.0\]"),
     ("v 0 0 0\nv 5000 0 0\nv 0 1 0\nf 1 2 3\n", r"bad\.obj: extent \[5000.0, 1.0, 0.0\] m exceeds"),
+    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\no b\nf 1 2 9\n",
+     r"bad\.obj: line 6: face 2 uses vertex 9, but the file has 3 vertices \('v' lines\)$"),
+    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -4\n", r"bad\.obj: line 4: face 1 uses vertex -4, but"),
+    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x/1\n",
+     r"bad\.obj: line 4: face 1 has a vertex reference 'x/1' that is not an integer$"),
 ])
 def test_bad_files_are_named_with_the_value(tmp_path, text, message):
     path = tmp_path / "bad.obj"

@@ -77,3 +77,19 @@ def test_eval_mode_never_resets_from_checkpoints():
 def test_bad_values_name_the_field(overrides, field):
     with pytest.raises(TaskConfigError, match=field):
         default_task_config(**overrides)
+
+
+def test_task_versions():
+    from mjquad.task.config import FAST_SPEED_LIMIT_SCHEDULE, TASK_VERSIONS, versioned_task_config
+
+    assert versioned_task_config("v0") == default_task_config()
+    v1 = versioned_task_config("v1", eval_mode=True)
+    assert (v1.over_speed, v1.speed_limit_schedule, v1.eval_mode) == (
+        "saturating", FAST_SPEED_LIMIT_SCHEDULE, True)
+    assert [v1.speed_limit_mps(p) for p in (0.0, 0.19, 0.2, 0.4, 0.59, 0.6, 1.0)] == [
+        5.0, 5.0, 10.0, 15.0, 15.0, 20.0, 20.0]
+    assert sorted(TASK_VERSIONS) == ["v0", "v1"]
+    with pytest.raises(TaskConfigError, match="unknown task version 'v9'; known: \\['v0', 'v1'\\]"):
+        versioned_task_config("v9")
+    with pytest.raises(TaskConfigError, match="over_speed must be 'exponential' or 'saturating', got 'cliff'"):
+        default_task_config(over_speed="cliff")

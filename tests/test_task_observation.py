@@ -78,3 +78,82 @@ def test_rotation_matrix_matches_mujoco_and_columns_are_body_axes():
         np.testing.assert_allclose(rotation.reshape(9), expected, atol=1e-12)
     yaw90 = rotation_matrix_from_quaternion(yaw_quaternion(np.pi / 2))
     np.testing.assert_allclose(yaw90[:, 0], [0.0, 1.0, 0.0], atol=1e-12)  # body x -> world y
+
+
+def _random_rotations(rng, count):
+    quaternions = rng.normal(size=(count, 4))
+    return rotation_matrix_from_quaternion(quaternions)
+
+
+def _yaw_matrix(angle):
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def test_depth_heading_layout_is_depth_in_the_heading_frame():
+    # A drone yawed by 0.7 rad and pitched by 0.2 rad: the heading is 0.7 rad.
+    quaternion = np.array([np.cos(0.35), 0.0, 0.0, np.sin(0.35)])
+    pitch = np.array([np.cos(0.1), 0.0, np.sin(0.1), 0.0])
+    rotation = rotation_matrix_from_quaternion(quaternion) @ rotation_matrix_from_quaternion(pitch)
+    position = np.array([[1.0, 2.0, 3.0]])
+    velocity = np.array([[np.cos(0.7), np.sin(0.7), 0.25]]) * 2.0  # along the heading
+    waypoint = position + np.array([[-np.sin(0.7), np.cos(0.7), 0.5]])  # 1 m to its left
+    visible = position + np.array([[0.0, 0.0, -1.0]])
+    depths = np.arange(16.0)[None, :]
+    obs = build_observation("depth_heading", position, rotation[None], velocity, waypoint,
+                            visible, depths)
+    assert obs.shape == (1, 34) == (1, observation_size("depth_heading"))
+    np.testing.assert_allclose(obs[0, 0:3], [2.0, 0.0, 0.5], atol=1e-12)
+    expected_r = rotation_matrix_from_quaternion(pitch)  # roll/pitch only: R_psi^T R
+    np.testing.assert_allclose(obs[0, 3:12], expected_r.reshape(9), atol=1e-12)
+    assert obs[0, 6] == pytest.approx(0.0, abs=1e-12)  # yaw residual R'[1, 0]
+    np.testing.assert_allclose(obs[0, 12:15], [0.0, 1.0, 0.5], atol=1e-12)
+    np.testing.assert_allclose(obs[0, 15:18], [0.0, 0.0, -1.0], atol=1e-12)
+    np.testing.assert_allclose(obs[0, 18:34], np.arange(16.0))
+
+
+@pytest.mark.parametrize("xp_name", ["numpy", "jax"])
+def test_turning_the_world_leaves_depth_heading_unchanged(xp_name):
+    """Every world vector and the attitude turned by one yaw about z: depth_heading stays (to
+    1e-5, float32 on jax), depth does not."""
+    rng = np.random.default_rng(11)
+    count = 64
+    rotation = _random_rotations(rng, count)
+    position, velocity, waypoint, visible = (rng.normal(size=(count, 3)) * 5 for _ in range(4))
+    depths = rng.uniform(0, 10, size=(count, 16))
+    yaw = rng.uniform(-np.pi, np.pi, size=count)
+    turn = np.stack([_yaw_matrix(a) for a in yaw])  # (N, 3, 3)
+
+    def turned(v):
+        return np.einsum("nij,nj->ni", turn, v)
+
+    args = (position, rotation, velocity, waypoint, visible, depths)
+    moved = (turned(position), turn @ rotation, turned(velocity), turned(waypoint),
+             turned(visible), depths)
+    if xp_name == "jax":
+        import jax.numpy as xp
+        args = tuple(xp.asarray(a, xp.float32) for a in args)
+        moved = tuple(xp.asarray(a, xp.float32) for a in moved)
+    else:
+        xp = np
+    before = np.asarray(build_observation("depth_heading", *args, xp=xp))
+    after = np.asarray(build_observation("depth_heading", *moved, xp=xp))
+    np.testing.assert_allclose(after, before, atol=1e-5 if xp_name == "jax" else 1e-9)
+    world_before = np.asarray(build_observation("depth", *args, xp=xp))
+    world_after = np.asarray(build_observation("depth", *moved, xp=xp))
+    assert np.abs(world_after[:, :18] - world_before[:, :18]).max() > 1.0
+
+
+def test_heading_of_a_vertical_body_x_comes_from_body_z():
+    """Pitch +-90 deg (body x vertical): the heading is that of -sign(x_z) * body z, which is
+    still turned by a turn of the world; the observation stays finite."""
+    from mjquad.task.observation import heading_cos_sin
+
+    for pitch in (np.pi / 2, -np.pi / 2):
+        for yaw in (0.0, 1.0, -2.5):
+            q_pitch = np.array([np.cos(pitch / 2), 0.0, np.sin(pitch / 2), 0.0])
+            rotation = _yaw_matrix(yaw) @ rotation_matrix_from_quaternion(q_pitch)
+            assert np.hypot(*rotation[:2, 0]) < 1e-12
+            cos, sin = heading_cos_sin(rotation)
+            assert cos == pytest.approx(np.cos(yaw), abs=1e-12)
+            assert sin == pytest.approx(np.sin(yaw), abs=1e-12)

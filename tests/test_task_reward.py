@@ -169,3 +169,27 @@ def test_orientation_is_undefined_without_a_horizontal_direction():
     # Nothing further visible: the visible point is the drone's own closest point.
     assert orientation_distance(np.array([0.0, 1.0, 0.0]), np.array([0.0, 1e-7, 0.0])) == 0.0
     assert orientation_distance(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])) == 0.0
+
+
+def test_saturating_over_speed_pays_progress_at_the_v_max_rate_and_no_velocity_penalty():
+    speeds = np.array([0.25, 3.0, 5.0, 6.0, 10.0, 20.0])
+    np.testing.assert_allclose(
+        speed_scale(speeds, V_MIN, V_MAX, over_speed="saturating"),
+        [20.0**-0.25, 1.0, 1.0, 5.0 / 6.0, 0.5, 0.25])
+    np.testing.assert_allclose(
+        velocity_penalty(speeds, V_MIN, V_MAX, over_speed="saturating"),
+        [20.0**0.25, 0.0, 0.0, 0.0, 0.0, 0.0])
+    # Progress per second p/dt * s_sp = |v| * s_sp stays v_max above the limit.
+    np.testing.assert_allclose(speeds[2:] * speed_scale(speeds[2:], V_MIN, V_MAX,
+                                                        over_speed="saturating"), 5.0)
+
+
+def test_over_speed_shape_reaches_the_terms():
+    fast = dict(speed_mps=np.array([10.0]), velocity_mps=np.array([[10.0, 0.0, 0.0]]),
+                progress_m=np.array([0.1]))
+    exponential = hand_made_terms(**fast, velocity_max_excess_mps=1.0)
+    saturating = hand_made_terms(**fast, velocity_max_excess_mps=1.0, over_speed="saturating")
+    assert exponential["progress"][0] == pytest.approx(0.1 * 10.0**-5)
+    assert exponential["velocity"][0] == pytest.approx(10.0)
+    assert saturating["progress"][0] == pytest.approx(0.05)
+    assert saturating["velocity"][0] == 0.0

@@ -185,3 +185,21 @@ def test_unreachable_waypoint_is_named():
         plan_track_path(make_track(), closed_scene, RADIUS_M)
     assert error.value.field == "waypoints[1]"
     assert "unreachable" in str(error.value)
+
+
+def test_the_track_clearance_is_kept_by_planner_and_validation(scene, world):
+    # The hole's centre is 0.5 m from its edges: room for r + 0.2 m, not for r + 0.3 m.
+    roomy = planned(make_track(clearance_m=0.2), scene)
+    assert dense_min_distance(world, roomy.guiding_path) >= RADIUS_M + 0.2 - 0.01
+    validate_track(roomy, scene, RADIUS_M)
+    with pytest.raises(TrackError, match=r"field 'waypoints\[1\]' .*unreachable"):
+        plan_track_path(make_track(clearance_m=0.3), scene, RADIUS_M)
+    # 0.35 m from the wall's face: enough for the collision radius alone, not with the margin.
+    near = [{"position": [4.55, 2.0, 1.5], "direction": [1, 0, 0], "tolerance": 0.5}]
+    validate_track(make_track(waypoints=near), scene, RADIUS_M)
+    with pytest.raises(TrackError) as error:
+        validate_track(make_track(waypoints=near, clearance_m=0.2), scene, RADIUS_M)
+    assert str(error.value) == (
+        "tracks/wall_test.yaml: field 'waypoints[0].position' = [4.55, 2.  , 1.5 ]: closer "
+        "to an obstacle (0.350 m) than the collision radius 0.25 m + the track's clearance_m "
+        "0.2 m = 0.45 m")

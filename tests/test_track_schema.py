@@ -60,7 +60,14 @@ def test_parse_valid_track(tmp_path):
         ("scene: office\n", "", "scene", ["missing"]),
         ("train: true", "train: yes please", "train", ["true or false"]),
         ("train: true", "trian: true", None, ["unknown key", "trian"]),
-        ("    direction: [1, 0, 0]\n", "", "waypoints[1].direction", ["missing"]),
+        ("    direction: [1, 0, 0]\n", "", "waypoints[1]",
+         ["needs exactly one of 'direction' (a vector) and 'yaw_deg' (a heading in degrees)"]),
+        ("    direction: [1, 0, 0]\n", "    direction: [1, 0, 0]\n    yaw_deg: 0\n", "waypoints[1]",
+         ["needs exactly one of"]),
+        ("    direction: [1, 0, 0]\n", "    yaw_deg: east\n", "waypoints[1].yaw_deg",
+         ["'east': must be a finite number"]),
+        ("train: true", "train: true\nclearance_m: -0.1", "clearance_m",
+         ["= -0.1: must be >= 0 (metres beyond the collision radius)"]),
     ],
 )
 def test_structural_errors_name_file_field_and_value(tmp_path, old, new, field, words):
@@ -73,6 +80,17 @@ def test_structural_errors_name_file_field_and_value(tmp_path, old, new, field, 
     assert "t.yaml" in message
     for word in words:
         assert word in message
+
+
+def test_gate_directions_as_yaw_and_the_clearance(tmp_path):
+    text = (VALID.replace("    direction: [1, 0, 0]\n", "    yaw_deg: 30\n")
+            .replace("    direction: [2, 0, 0]\n", "    yaw_deg: -90\n")
+            .replace("train: true", "train: true\nclearance_m: 0.3"))
+    track = parse_track_file(write(tmp_path, text))
+    np.testing.assert_allclose(track.waypoint_directions,
+                               [[0.0, -1.0, 0.0], [math.sqrt(3) / 2, 0.5, 0.0]], atol=1e-15)
+    assert track.clearance_m == 0.3
+    assert parse_track_file(write(tmp_path, VALID)).clearance_m is None
 
 
 def test_malformed_yaml_names_the_line(tmp_path):

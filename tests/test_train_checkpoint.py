@@ -49,7 +49,7 @@ def test_damaged_and_mismatched_checkpoints_name_file_and_field(tmp_path):
     template = train.checkpoint_template()
 
     (tmp_path / "cut.npz").write_bytes(path.read_bytes()[: path.stat().st_size // 2])
-    with pytest.raises(CheckpointError, match=r"cut\.npz: checkpoint is corrupt"):
+    with pytest.raises(CheckpointError, match=r"cut\.npz: not a readable checkpoint \.npz file: "):
         load_checkpoint(tmp_path / "cut.npz", template, vars(config), META)
 
     with pytest.raises(CheckpointError, match=r"field 'meta\.obs_size' = 4 does not match this run \(34\)"):

@@ -75,3 +75,17 @@ def test_export_every_writes_a_policy_per_multiple_with_its_training_progress(tm
     assert main(["--trainer", "jax", "--env", "PointReach-v0", "--export-every", "-1",
                  "--runs-dir", str(tmp_path / "refused")]) == 2
     assert not (tmp_path / "refused").exists()  # refused before a run folder is made
+
+
+def test_default_env_is_the_forest_and_unknown_tracks_fail_before_training(capsys):
+    import yaml
+
+    from mjquad_train.cli import main
+
+    assert main(["--show-config"]) == 0
+    assert yaml.safe_load(capsys.readouterr().out)["env"] == "MjQuad-Forest-v0"
+    assert main(["--show-config", "--tracks", "forest_1", "my_track"]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith("mjquad train: track 'my_track': unknown track; available "
+                            "tracks: forest_0, forest_1,")
+    assert "(searched " in error

@@ -92,3 +92,43 @@ def test_a_shorter_last_chunk_reuses_the_compiled_chunk_and_gives_the_same_numbe
         policy = train.export_policy(state)
         results[chunk] = np.concatenate([np.ravel(array) for layer in policy.layers for array in layer])
     np.testing.assert_array_equal(results[3], results[1])
+
+
+def test_policy_std_floor_holds_the_log_std_at_its_floor_and_is_validated():
+    import math
+
+    import pytest
+
+    config = PPOConfig(total_timesteps=32 * 8 * 2, num_envs=32, num_steps=8, num_minibatches=4,
+                       update_epochs=2, updates_per_chunk=2, policy_hidden=(16,), value_hidden=(16,),
+                       init_log_std=-3.0, policy_std_min=0.2)
+    train = make_train(config, PointReachJax())
+    state = train(jax.random.PRNGKey(0))
+    log_std = np.asarray(train.shard0(state)["params"]["policy"]["log_std"])
+    # Projected up from -3 at the first step; gradient steps may move it above the floor since.
+    assert (log_std >= np.float32(math.log(0.2))).all() and (log_std < math.log(0.2) + 0.01).all(), log_std
+    unfloored = make_train(PPOConfig(**{**config.__dict__, "policy_std_min": 0.0}), PointReachJax())
+    free = np.asarray(unfloored.shard0(unfloored(jax.random.PRNGKey(0)))["params"]["policy"]["log_std"])
+    assert (free < -2.9).all()  # without the floor it stays near its start, far below log(0.2)
+    with pytest.raises(ValueError, match="PPOConfig field 'policy_std_min' = 1.5 must be in \\[0, 1\\)"):
+        PPOConfig(policy_std_min=1.5)
+
+
+def test_episode_mean_speed_is_the_mean_of_the_per_step_speed():
+    from types import SimpleNamespace
+
+    import jax.numpy as jnp
+
+    from mjquad_train.jax_ppo import EpisodeTracker, JaxPPO
+
+    zeros = jnp.zeros(2)
+    episodes = EpisodeTracker(zeros, zeros, {}, zeros)
+    log_sums = JaxPPO._empty_log_sums({"speed_mps": 0.0})
+    # Env 0 flies 2, 4 and 9 m/s and ends at the third step; env 1 flies 1 m/s throughout.
+    for speeds, done in (([2.0, 1.0], [0.0, 0.0]), ([4.0, 1.0], [0.0, 0.0]), ([9.0, 1.0], [1.0, 0.0])):
+        state = SimpleNamespace(reward=zeros, metrics={"speed_mps": jnp.asarray(speeds)})
+        episodes, log_sums = JaxPPO._track_episodes(episodes, log_sums, state, jnp.asarray(done))
+    assert float(log_sums["episode/count"]) == 1.0
+    assert float(log_sums["episode/mean_speed_mps"]) == 5.0  # (2 + 4 + 9) / 3
+    assert float(log_sums["episode/speed_mps"]) == 9.0  # the last step's value, as before
+    np.testing.assert_allclose(np.asarray(episodes.speed_sum), [0.0, 3.0])

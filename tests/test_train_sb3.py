@@ -79,5 +79,6 @@ def test_checkpoint_resumes_step_count_and_rejects_damage(tmp_path):
         load_sb3_checkpoint(tmp_path, _venv(), _config(total_timesteps=1024, policy_hidden=(16,), value_hidden=(16,), n_epochs=2))
     model_file = tmp_path / "sb3_model.zip"
     model_file.write_bytes(model_file.read_bytes()[:500])
-    with pytest.raises(CheckpointError, match=r"sb3_model\.zip: cannot load checkpoint"):
+    with pytest.raises(CheckpointError) as raised:
         load_sb3_checkpoint(tmp_path, _venv(), longer)
+    assert str(raised.value) == f"{model_file}: not a readable SB3 checkpoint .zip file: not a zip archive (500 bytes)"

@@ -17,6 +17,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from mjquad.fileio import UnreadableFileError, read_npz
 from mjquad.policy import write_npz_atomic
 
 CHECKPOINT_VERSION = 1
@@ -57,12 +58,11 @@ def load_checkpoint(path, template, config: dict, meta: dict, config_may_differ=
     """
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {key: data[key] for key in data.files}
+        arrays = read_npz(path, "checkpoint .npz file")
     except FileNotFoundError:
         raise CheckpointError(f"{path}: checkpoint file not found") from None
-    except Exception as error:  # truncated zip, bad header, not an npz at all
-        raise CheckpointError(f"{path}: checkpoint is corrupt or not an .npz file ({type(error).__name__}: {error})") from None
+    except (OSError, UnreadableFileError) as error:  # truncated, bit-flipped, not an npz at all
+        raise CheckpointError(str(error)) from None
 
     def read_json(field):
         if field not in arrays:

@@ -26,19 +26,30 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import re
+import shutil
 import sys
 import time
 from pathlib import Path
 
 import yaml
 
-from mjquad_train.envs import TOY_ENV_ID
+from mjquad_train.envs import TOY_ENV_ID, UnknownEnvError
+from mjquad_train.run_folder import (
+    RUN_SETTINGS, RunLock, StopSignals, read_run_config, truncate_progress, write_run_config,
+)
+
+DEFAULT_ENV_ID = "MjQuad-Forest-v0"
 
 TRAINERS = ("jax", "sb3")
 # Per-run scalars logged for each run of a population (--set num_runs=R), as "<track>/<name>".
-POPULATION_SCALARS = ("episode/return", "episode/success", "episode/waypoints_passed")
+POPULATION_SCALARS = ("episode/return", "episode/success", "episode/waypoints_passed", "episode/mean_speed_mps")
 # Env steps between evaluation flights: about a dozen per run of each trainer's usual budget.
 EVAL_EVERY_DEFAULT = {"jax": 50_000_000, "sb3": 5_000_000}
+CHECKPOINT_EVERY_DEFAULT = 10_000_000
+# Keywords of the env constructors other than task config fields.
+ENV_KEYWORDS = ("tracks", "track", "num_variants", "first_seed", "processes")
+_EXPONENT_NUMBER = re.compile(r"^[-+]?\d+(\.\d*)?[eE][-+]?\d+$")
 
 
 class ConfigError(ValueError):
@@ -49,7 +60,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of `mjquad train`."""
     parser.add_argument("--trainer", choices=TRAINERS, default="jax",
                         help="jax: JAX PPO on the functional MJX env; sb3: Stable-Baselines3 PPO on a CPU VecEnv (default: jax)")
-    parser.add_argument("--env", default=TOY_ENV_ID, help=f"environment ID (default: {TOY_ENV_ID}, the smoke-test task)")
+    parser.add_argument("--env", default=DEFAULT_ENV_ID,
+                        help=f"environment ID (default: {DEFAULT_ENV_ID}; {TOY_ENV_ID} is the trainers' smoke-test task)")
     parser.add_argument("--tracks", nargs="+", metavar="TRACK",
                         help="tracks of the env's scene to train on (names or .yaml paths; default: the ID's own); "
                              "with --set num_runs=R, run r trains on the r-th")
@@ -64,17 +76,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--total-steps", type=int, metavar="N", help="environment steps of the whole run")
     parser.add_argument("--runs-dir", type=Path, default=Path("runs"), help="parent folder of run folders (default: runs)")
     parser.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue the run in RUN_DIR from its newest checkpoint")
-    parser.add_argument("--checkpoint-every", type=int, default=10_000_000, metavar="STEPS",
-                        help="environment steps between checkpoints (default: 10,000,000)")
+    parser.add_argument("--checkpoint-every", type=int, metavar="STEPS",
+                        help="environment steps between checkpoints (default: 10,000,000; a resume keeps the run's)")
     parser.add_argument("--eval-every", type=int, metavar="STEPS",
                         help="environment steps between evaluation flights (one episode on the CPU env from the "
                              "track start, written to RUN_DIR/eval/step_<N>/ and logged as eval/*), plus one at "
                              f"the end; 0: none (default: {EVAL_EVERY_DEFAULT['jax']:,} for jax, "
-                             f"{EVAL_EVERY_DEFAULT['sb3']:,} for sb3)")
-    parser.add_argument("--export-every", type=int, default=0, metavar="STEPS",
+                             f"{EVAL_EVERY_DEFAULT['sb3']:,} for sb3; a resume keeps the run's)")
+    parser.add_argument("--export-every", type=int, metavar="STEPS",
                         help="environment steps between policy snapshots, RUN_DIR/policies/step_<N>.npz (a "
                              "population: <track>.step_<N>.npz), e.g. one per speed-curriculum stage; 0: none "
-                             "(default)")
+                             "(default; a resume keeps the run's)")
     parser.add_argument("--max-wall-s", type=float, metavar="SECONDS",
                         help="JAX: stop after the first chunk of updates that ends past this wall time, "
                              "then checkpoint and export as at the end of a run")
@@ -89,6 +101,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 class _WallBudgetSpent(Exception):
     """Raised between chunks of JAX updates once --max-wall-s has passed."""
+
+
+class _StopRequested(Exception):
+    """Raised between chunks of JAX updates once SIGINT or SIGTERM arrived."""
+
+
+def _stopped(stop, run_dir: Path, env_steps: int, logger, bar) -> int:
+    """After the checkpoint that a signal asked for: close the logs, say how to go on."""
+    if logger is not None:
+        logger.close()
+    if bar is not None:
+        bar.close()
+    print(f"mjquad train: stopped at {env_steps:,} env steps with a checkpoint; continue with "
+          f"--resume {run_dir}", file=sys.stderr)
+    return stop.exit_status
 
 
 class _Snapshots:
@@ -117,6 +144,15 @@ def _config_class(trainer: str):
     return SB3Config
 
 
+def _yaml_number(value):
+    """A number written without a dot before its exponent (1e1, 5e-4): YAML 1.1, which PyYAML
+    reads, takes it for text; here it is the number it looks like."""
+    if isinstance(value, str) and _EXPONENT_NUMBER.match(value.strip()):
+        number = float(value)
+        return int(number) if number.is_integer() else number
+    return value
+
+
 def _coerce(cls, name: str, value, source: str):
     """Check `value` against the type of the field's default; lists become tuples."""
     fields = {field.name: field for field in dataclasses.fields(cls)}
@@ -124,6 +160,7 @@ def _coerce(cls, name: str, value, source: str):
         raise ConfigError(f"{source}: unknown field '{name}' (fields: {', '.join(sorted(fields))})")
     default = fields[name].default
     expected = type(default)
+    value = _yaml_number(value) if expected in (int, float) else value
     if expected is tuple and isinstance(value, (list, tuple)):
         return tuple(value)
     if expected is float and isinstance(value, int) and not isinstance(value, bool):
@@ -169,7 +206,10 @@ def resolve_env_kwargs(tracks, env_overrides, base: dict | None = None) -> dict:
     """Keyword arguments of the env constructors: {"tracks": [...]} and task config overrides."""
     kwargs = dict(base or {})
     if tracks:
-        kwargs["tracks"] = [str(track) for track in tracks]
+        from mjquad.envs import check_track_names
+
+        # A name no track folder holds fails here, --show-config included, not at env creation.
+        kwargs["tracks"] = check_track_names([str(track) for track in tracks])
     for item in env_overrides:
         key, separator, text = item.partition("=")
         if not separator or not key.strip():
@@ -213,9 +253,62 @@ def _new_run_dir(args, config) -> Path:
 
 
 def _write_resolved(run_dir: Path, args, config) -> None:
+    """config.yaml: the resolved config, the run's settings and its first command (kept on resume)."""
     resolved = {"trainer": args.trainer, "env": args.env, "env_kwargs": args.env_kwargs,
-                "config": _config_dict(config), "command": sys.argv}
-    (run_dir / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
+                "config": _config_dict(config), "run": {name: getattr(args, name) for name in RUN_SETTINGS},
+                "command": _command_line(args)}
+    if args.resume is not None:
+        resolved["command"] = args.saved_run.get("command", resolved["command"])
+        resolved["resumed"] = list(args.saved_run.get("resumed") or []) + [_command_line(args)]
+    write_run_config(run_dir, resolved)
+
+
+def _command_line(args) -> list:
+    """The command that started this training: main(argv)'s words, else the process's."""
+    return list(getattr(args, "command_line", None) or sys.argv)
+
+
+def _resolve_run_settings(args, saved_run: dict) -> None:
+    """--checkpoint-every, --eval-every, --export-every: given, else the resumed run's, else the default."""
+    defaults = {"checkpoint_every": CHECKPOINT_EVERY_DEFAULT, "eval_every": EVAL_EVERY_DEFAULT[args.trainer],
+                "export_every": 0}
+    for name in RUN_SETTINGS:
+        if getattr(args, name) is None:
+            setattr(args, name, saved_run.get(name, defaults[name]))
+        value = getattr(args, name)
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            raise ConfigError(f"--{name.replace('_', '-')} must be >= 0, got {value!r}")
+    if args.checkpoint_every == 0:
+        raise ConfigError("--checkpoint-every must be > 0, got 0")
+
+
+def _check_env(args) -> None:
+    """An unknown env ID or task config field is refused before anything is built or written."""
+    if args.env == TOY_ENV_ID:
+        if args.env_kwargs:
+            raise ConfigError(f"--tracks/--env-set: {TOY_ENV_ID} takes no env options")
+        return
+    from mjquad.envs import env_ids
+    from mjquad.task.config import TaskConfig
+
+    if args.env not in env_ids():
+        raise UnknownEnvError(f"--env '{args.env}': unknown env ID; available: {', '.join([TOY_ENV_ID] + env_ids())}")
+    fields = {field.name: field for field in dataclasses.fields(TaskConfig)}
+    for key, value in list(args.env_kwargs.items()):
+        if key in ENV_KEYWORDS:
+            continue
+        if key not in fields:
+            raise ConfigError(f"--env-set {key}={value}: unknown task config field '{key}' "
+                              f"(fields: {', '.join(sorted(fields))})")
+        default = fields[key].default
+        if isinstance(default, (int, float)) and not isinstance(default, bool):
+            args.env_kwargs[key] = _yaml_number(value)
+
+
+def _trained_tracks(args) -> dict:
+    """{"tracks": [names]} of --tracks for a policy's metadata (evaluation warns on another track)."""
+    tracks = args.env_kwargs.get("tracks")
+    return {"tracks": [Path(str(name)).stem for name in tracks]} if tracks else {}
 
 
 def _evaluator(args, run_dir: Path, logger, final_steps: int, start_steps: int, enabled: bool = True):
@@ -228,37 +321,75 @@ def _evaluator(args, run_dir: Path, logger, final_steps: int, start_steps: int, 
 
 
 def run(args) -> int:
-    """Carry out `mjquad train` with parsed args. Returns the exit status."""
+    """Carry out `mjquad train` with parsed args. Returns the exit status; raises the package's
+    errors (ValueError, OSError), which `mjquad` prints as one line. A start that fails leaves no
+    run folder behind."""
+    created = None
+    if args.resume is not None:
+        saved = read_run_config(args.resume)
+        args.trainer, args.env = saved["trainer"], saved["env"]
+        args.saved_run = saved
+        config = resolve_config(args.trainer, args.config, args.overrides, args.seed, args.total_steps, saved["config"])
+        args.env_kwargs = resolve_env_kwargs(args.tracks, args.env_overrides, saved.get("env_kwargs"))
+        _resolve_run_settings(args, saved.get("run") or {})
+        run_dir = args.resume
+    else:
+        config = resolve_config(args.trainer, args.config, args.overrides, args.seed, args.total_steps)
+        args.env_kwargs = resolve_env_kwargs(args.tracks, args.env_overrides)
+        _resolve_run_settings(args, {})
+        run_dir = None
+    _check_env(args)
+    if args.show_config:
+        print(yaml.safe_dump({"trainer": args.trainer, "env": args.env, "env_kwargs": args.env_kwargs,
+                              "config": _config_dict(config)}, sort_keys=False))
+        return 0
+    if run_dir is None:
+        run_dir = created = _new_run_dir(args, config)
     try:
-        if args.resume is not None:
-            saved = yaml.safe_load((args.resume / "config.yaml").read_text())
-            args.trainer, args.env = saved["trainer"], saved["env"]
-            config = resolve_config(args.trainer, args.config, args.overrides, args.seed, args.total_steps, saved["config"])
-            args.env_kwargs = resolve_env_kwargs(args.tracks, args.env_overrides, saved.get("env_kwargs"))
-            run_dir = args.resume
-        else:
-            config = resolve_config(args.trainer, args.config, args.overrides, args.seed, args.total_steps)
-            args.env_kwargs = resolve_env_kwargs(args.tracks, args.env_overrides)
-            run_dir = None
-        if args.show_config:
-            print(yaml.safe_dump({"trainer": args.trainer, "env": args.env, "env_kwargs": args.env_kwargs,
-                                  "config": _config_dict(config)}, sort_keys=False))
-            return 0
-        if args.env_kwargs and args.env == TOY_ENV_ID:
-            raise ConfigError(f"--tracks/--env-set: {TOY_ENV_ID} takes no env options")
-        if args.export_every < 0:
-            raise ConfigError(f"--export-every must be >= 0, got {args.export_every}")
-        if run_dir is None:
-            run_dir = _new_run_dir(args, config)
-        if args.trainer == "jax":
-            return _run_jax(args, config, run_dir)
-        return _run_sb3(args, config, run_dir)
-    except (ValueError, OSError) as error:  # ConfigError, CheckpointError, UnknownEnvError, missing files
-        print(f"mjquad train: error: {error}", file=sys.stderr)
-        return 2
+        with RunLock(run_dir) as lock, StopSignals() as stop:
+            if lock.took_over_from is not None:
+                print(f"mjquad train: {lock.path}: process {lock.took_over_from} no longer runs; "
+                      "taking over its lock", file=sys.stderr)
+            if args.trainer == "jax":
+                return _run_jax(args, config, run_dir, stop)
+            return _run_sb3(args, config, run_dir, stop)
+    except BaseException:
+        if created is not None and not (created / "checkpoints").exists():
+            shutil.rmtree(created, ignore_errors=True)
+        raise
 
 
-def _run_jax(args, config, run_dir: Path) -> int:
+def _resume_from(paths_newest_first, load, folder: Path):
+    """load(path) of the newest checkpoint that loads; a damaged one is named and skipped.
+
+    Raises CheckpointError when none loads: --resume never starts a run again from step 0.
+    """
+    from mjquad_train.checkpoint import CheckpointError
+
+    errors = []
+    for path in paths_newest_first:
+        try:
+            loaded = load(path)
+        except CheckpointError as error:
+            errors.append(str(error))
+            print(f"mjquad train: warning: {error}; trying the previous checkpoint", file=sys.stderr)
+            continue
+        if errors:
+            print(f"mjquad train: resuming from the older checkpoint {path}", file=sys.stderr)
+        return loaded
+    if not errors:
+        raise CheckpointError(f"{folder}: no checkpoint to resume from; start a new run without --resume")
+    raise CheckpointError(f"{folder}: no usable checkpoint to resume from (newest: {errors[0]})")
+
+
+def _run_names(track_names) -> tuple:
+    """Names of a population's runs: the track names, with ".run<r>" where a track is trained
+    by several runs (seeds of one track side by side: `--tracks forest_0 forest_0`)."""
+    return tuple(name if track_names.count(name) == 1 else f"{name}.run{run}"
+                 for run, name in enumerate(track_names))
+
+
+def _run_jax(args, config, run_dir: Path, stop) -> int:
     import jax
 
     if args.distributed:
@@ -279,17 +410,17 @@ def _run_jax(args, config, run_dir: Path) -> int:
     checkpoints = CheckpointFolder(run_dir / "checkpoints")
     meta = {"trainer": "jax_ppo", "env_id": args.env, "obs_size": trainer.obs_size, "action_size": trainer.action_size}
     config_dict = _config_dict(config)
-    latest = checkpoints.latest() if args.resume is not None else None
-    if latest is not None:
-        restored, _ = load_checkpoint(
-            latest, trainer.checkpoint_template(), config_dict, meta,
+    if args.resume is not None:
+        restored, _ = _resume_from(reversed(checkpoints.all()), lambda path: load_checkpoint(
+            path, trainer.checkpoint_template(), config_dict, meta,
             config_may_differ=("total_timesteps", "updates_per_chunk", "num_shards"),
-        )
+        ), checkpoints.folder)
         state = trainer.init(None, restored=restored)
     else:
         state = trainer.init(jax.random.PRNGKey(config.seed))
     if is_writer:  # only once the checkpoint (if any) matched, so a refused resume leaves the run as it was
         _write_resolved(run_dir, args, config)
+        truncate_progress(run_dir, trainer.env_steps(state))
 
     logger = RunLogger(run_dir, tensorboard=not args.no_tensorboard) if is_writer else None
     final_steps = config.num_updates * config.steps_per_update
@@ -338,9 +469,11 @@ def _run_jax(args, config, run_dir: Path) -> int:
         evaluator.maybe_evaluate(env_steps, lambda: trainer.export_policy(state, env_config, platform_params))
         if args.max_wall_s is not None and now - started > args.max_wall_s:
             raise _WallBudgetSpent
+        if stop():
+            raise _StopRequested
 
     # Track names (a .yaml path's stem) name each run's scalars and policy file.
-    variant_names = tuple(Path(name).stem for name in getattr(env, "variant_names", ()))[: config.num_runs]
+    variant_names = _run_names(tuple(Path(name).stem for name in getattr(env, "variant_names", ()))[: config.num_runs])
     latest_state = {"state": state}
     started = time.perf_counter()
     try:
@@ -349,10 +482,13 @@ def _run_jax(args, config, run_dir: Path) -> int:
         state = latest_state["state"]
         print(f"stopped after --max-wall-s {args.max_wall_s:g} s at {trainer.env_steps(state):,} env steps",
               file=sys.stderr)
+    except _StopRequested:
+        save_checkpoint(latest_state["state"])
+        return _stopped(stop, run_dir, trainer.env_steps(latest_state["state"]), logger, bar)
     wall_s = time.perf_counter() - started
     save_checkpoint(state)
     if is_writer:
-        metadata = {"env_id": args.env, "env_steps": trainer.env_steps(state), "wall_s": wall_s,
+        metadata = {"env_id": args.env, **_trained_tracks(args), "env_steps": trainer.env_steps(state), "wall_s": wall_s,
                     "training_progress": min(trainer.env_steps(state) / final_steps, 1.0),
                     "device": str(jax.devices()[0].device_kind), "command": " ".join(sys.argv)}
         if population:
@@ -372,20 +508,24 @@ def _run_jax(args, config, run_dir: Path) -> int:
     return 0
 
 
-def _run_sb3(args, config, run_dir: Path) -> int:
+def _run_sb3(args, config, run_dir: Path, stop) -> int:
     from mjquad_train.envs import env_descriptions, make_vec_env
     from mjquad_train.logging import RunLogger
     from mjquad_train.sb3_ppo import (
-        export_sb3_policy, load_sb3_checkpoint, make_sb3_ppo, save_sb3_checkpoint, train_sb3, wrap_env,
+        MODEL_FILE, SB3CheckpointFolder, export_sb3_policy, load_sb3_checkpoint, make_sb3_ppo, train_sb3, wrap_env,
     )
 
     venv = make_vec_env(args.env, config.n_envs, config.seed, **_env_constructor_kwargs(args.env_kwargs))
-    checkpoint_dir = run_dir / "checkpoints"
-    if args.resume is not None and (checkpoint_dir / "sb3_model.zip").exists():
-        model = load_sb3_checkpoint(checkpoint_dir, venv, config)
+    checkpoints = SB3CheckpointFolder(run_dir / "checkpoints")
+    if args.resume is not None:
+        # A folder of the single-checkpoint layout (files directly in checkpoints/) is the oldest candidate.
+        legacy = [checkpoints.folder] if (checkpoints.folder / MODEL_FILE).exists() else []
+        model = _resume_from(list(reversed(checkpoints.all())) + legacy,
+                             lambda folder: load_sb3_checkpoint(folder, venv, config), checkpoints.folder)
     else:
         model = make_sb3_ppo(wrap_env(venv, config), config)
     _write_resolved(run_dir, args, config)
+    truncate_progress(run_dir, model.num_timesteps)
     logger = RunLogger(run_dir, tensorboard=not args.no_tensorboard)
     bar = _progress_bar(args, config.total_timesteps, model.num_timesteps)
     evaluator = _evaluator(args, run_dir, logger, config.total_timesteps, model.num_timesteps)
@@ -409,10 +549,13 @@ def _run_sb3(args, config, run_dir: Path) -> int:
                 "training_progress": min(env_steps / config.total_timesteps, 1.0)}))
 
     started = time.perf_counter()
-    train_sb3(model, config, on_update, lambda m: save_sb3_checkpoint(checkpoint_dir, m, config), args.checkpoint_every)
+    train_sb3(model, config, on_update, lambda m: checkpoints.save(m, config), args.checkpoint_every, stop)
     wall_s = time.perf_counter() - started
-    save_sb3_checkpoint(checkpoint_dir, model, config)
-    metadata = {"env_id": args.env, "wall_s": wall_s, "device": config.device, "command": " ".join(sys.argv)}
+    checkpoints.save(model, config)
+    if stop():
+        return _stopped(stop, run_dir, model.num_timesteps, logger, bar)
+    metadata = {"env_id": args.env, **_trained_tracks(args), "wall_s": wall_s, "device": config.device,
+                "command": " ".join(sys.argv)}
     policy = export_sb3_policy(model, env_config, platform_params, metadata=metadata)
     policy.save(run_dir / "policy.npz")
     evaluator.finish(model.num_timesteps, policy)
@@ -424,10 +567,16 @@ def _run_sb3(args, config, run_dir: Path) -> int:
 
 
 def main(argv=None) -> int:
+    """`mjquad train` on its own (python -m mjquad_train.cli): the same one-line errors as `mjquad`."""
+    from mjquad.cli import run_command
+
     parser = argparse.ArgumentParser(prog="mjquad train", description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser)
-    return run(parser.parse_args(argv))
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
+    args = parser.parse_args(argv)
+    args.command_line = None if argv is None else ["mjquad", "train", *argv]
+    return run_command("mjquad train", run, args, debug=args.debug)
 
 
 if __name__ == "__main__":

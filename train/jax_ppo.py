@@ -85,6 +85,12 @@ class PPOConfig:
     """hidden activation: relu or tanh"""
     init_log_std: float = 0.0
     """initial log standard deviation of the Gaussian policy (state independent)"""
+    policy_std_min: float = 0.0
+    """floor of the policy's standard deviation (0: none, as in the thesis); the log std is
+    projected back onto it after every gradient step. Without one, the std collapses to
+    0.006-0.1 in the 5 m/s stage and PPO's clipped ratio, which bounds each update's change
+    of the mean to a fraction of the std, cannot move the policy to the later, higher speed
+    limits (README, "Speed")"""
     normalize_obs: bool = True
     """normalize observations with running mean/variance"""
     obs_clip: float = 10.0
@@ -106,6 +112,9 @@ class PPOConfig:
     def __post_init__(self):
         self.policy_hidden = tuple(int(size) for size in self.policy_hidden)
         self.value_hidden = tuple(int(size) for size in self.value_hidden)
+        for name in ("num_envs", "num_steps", "num_minibatches", "update_epochs", "num_shards", "updates_per_chunk"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"PPOConfig field '{name}' = {getattr(self, name)!r} must be at least 1")
         checks = (
             ("num_envs", self.num_envs % self.num_shards == 0, "must be divisible by num_shards"),
             (
@@ -114,9 +123,12 @@ class PPOConfig:
                 and (self.num_envs // self.num_shards * self.num_steps) % self.num_minibatches == 0,
                 "must divide the samples per update of every shard",
             ),
-            ("total_timesteps", self.total_timesteps >= self.num_envs * self.num_steps, "is less than one update"),
+            ("total_timesteps", self.total_timesteps >= self.num_envs * self.num_steps,
+             f"is less than one update: the minimum is num_envs * num_steps = {self.num_envs * self.num_steps}"),
             ("activation", self.activation in ("relu", "tanh"), "must be relu or tanh"),
             ("num_runs", self.num_runs >= 1, "must be at least 1"),
+            ("policy_std_min", math.isfinite(self.policy_std_min) and 0.0 <= self.policy_std_min < 1.0,
+             "must be in [0, 1)"),
         )
         for name, ok, message in checks:
             if not ok:
@@ -137,6 +149,9 @@ class EpisodeTracker(NamedTuple):
     episode_return: jax.Array  # (N,)
     length: jax.Array  # (N,)
     reward_terms: dict  # {"reward/<term>": (N,)}
+    speed_sum: jax.Array  # (N,) sum of the per-step metric "speed_mps" (0 without one), m/s
+
+SPEED_METRIC = "speed_mps"
 
 
 class TrainState(NamedTuple):
@@ -262,7 +277,7 @@ class JaxPPO:
             env_state = jax.vmap(lambda key: self.env.reset(key, variant=variant))(reset_keys)
         zeros = jnp.zeros(self.envs_per_shard)
         episodes = EpisodeTracker(
-            zeros, zeros, {name: zeros for name in env_state.metrics if _is_reward_term(name)}
+            zeros, zeros, {name: zeros for name in env_state.metrics if _is_reward_term(name)}, zeros
         )
         return TrainState(
             params=params,
@@ -317,6 +332,8 @@ class JaxPPO:
     def _empty_log_sums(metrics):
         sums = {"episode/count": jnp.zeros(()), "episode/return": jnp.zeros(()), "episode/length": jnp.zeros(())}
         sums.update({f"episode/{name}": jnp.zeros(()) for name in metrics})
+        if SPEED_METRIC in metrics:
+            sums["episode/mean_speed_mps"] = jnp.zeros(())
         return sums
 
     @staticmethod
@@ -324,12 +341,16 @@ class JaxPPO:
         """Add this step to the running episodes; move finished ones into the log sums.
 
         Reward terms are summed over the episode; other metrics (success, speed, waypoints) are
-        the value reported at the episode's last step.
+        the value reported at the episode's last step; "episode/mean_speed_mps" is the mean of the
+        per-step speed over the episode (the speed study's training speed, README "Speed").
         """
         episode_return = episodes.episode_return + next_state.reward
         length = episodes.length + 1.0
         terms = {name: total + next_state.metrics[name] for name, total in episodes.reward_terms.items()}
+        speed_sum = episodes.speed_sum + next_state.metrics.get(SPEED_METRIC, 0.0)
         log_sums = dict(log_sums)
+        if "episode/mean_speed_mps" in log_sums:
+            log_sums["episode/mean_speed_mps"] += (speed_sum / length * done).sum()
         log_sums["episode/count"] += done.sum()
         log_sums["episode/return"] += (episode_return * done).sum()
         log_sums["episode/length"] += (length * done).sum()
@@ -338,7 +359,8 @@ class JaxPPO:
             log_sums[f"episode/{name}"] += (finished_value * done).sum()
         keep = 1.0 - done
         episodes = EpisodeTracker(
-            episode_return * keep, length * keep, {name: total * keep for name, total in terms.items()}
+            episode_return * keep, length * keep, {name: total * keep for name, total in terms.items()},
+            speed_sum * keep,
         )
         return episodes, log_sums
 
@@ -380,8 +402,17 @@ class JaxPPO:
         grads, diagnostics = jax.grad(self._loss, has_aux=True)(params, batch, advantages, returns)
         grads = jax.lax.pmean(grads, AXIS)
         updates, opt_state = self.optimizer.update(grads, opt_state, params)
-        params = optax.apply_updates(params, updates)
+        params = self._project_log_std(optax.apply_updates(params, updates))
         return (params, opt_state), diagnostics
+
+    def _project_log_std(self, params):
+        """Keep the policy's log std at or above log(policy_std_min) (a projection, so the
+        gradient still moves it freely above the floor)."""
+        if self.config.policy_std_min <= 0.0:
+            return params
+        policy = dict(params["policy"])
+        policy["log_std"] = jnp.maximum(policy["log_std"], math.log(self.config.policy_std_min))
+        return {**params, "policy": policy}
 
     def _update_shard(self, state: TrainState, _=None):
         """One PPO update: rollout, normalizer merge, GAE, epochs of minibatch SGD. Returns (state, log)."""

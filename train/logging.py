@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mjquad.fileio import atomic_write
+
 
 def chunk_scalars(log: dict) -> dict:
     """Reduce a JAX PPO chunk log ({name: (K,)}) to scalars.
@@ -69,7 +71,7 @@ class RunLogger:
             with open(self.csv_path, newline="") as existing:
                 rows = list(csv.DictReader(existing))
         self._columns = (self._columns or []) + [name for name in names if name not in (self._columns or [])]
-        with open(self.csv_path, "w", newline="") as out:
+        with atomic_write(self.csv_path, "w") as out:  # a kill mid-rewrite keeps the old log
             writer = csv.DictWriter(out, fieldnames=self._columns, restval="")
             writer.writeheader()
             writer.writerows(rows)

@@ -37,12 +37,12 @@ TRUNCATING_OUTCOMES = ("timeout", "stopped")
 def evaluation_track(env_id: str) -> str | None:
     """The track an evaluation of `env_id` flies: the ID's default track (<scene>_0), the first
     eval-enabled track of a multi-track ID, or None for IDs without a track (the toy task)."""
-    from mjquad.envs import MULTI_TRACK_PREFIX, SCENES, VERSION, env_ids
+    from mjquad.envs import MULTI_TRACK_PREFIX, SCENES, env_ids, parse_env_id
     from mjquad.track import list_tracks
 
     if env_id == TOY_ENV_ID or env_id not in env_ids():
         return None
-    family = env_id.removeprefix("MjQuad-").removesuffix(f"-{VERSION}")
+    family, _ = parse_env_id(env_id)
     if family in MULTI_TRACK_PREFIX:
         scene, prefix = MULTI_TRACK_PREFIX[family]
         names = [name for name in list_tracks(scene, eval=True) if name.startswith(prefix)]

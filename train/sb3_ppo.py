@@ -9,8 +9,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
+import pickle
+import re
+import shutil
 import time
+import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
@@ -22,6 +25,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 from torch import nn
 
+from mjquad.fileio import atomic_write, atomic_write_text
 from mjquad.policy import Policy
 from mjquad_train.checkpoint import CheckpointError
 
@@ -87,6 +91,14 @@ class SB3Config:
         self.value_hidden = tuple(int(size) for size in self.value_hidden)
         if self.activation not in ACTIVATION_MODULES:
             raise ValueError(f"SB3Config field 'activation' = {self.activation!r} must be one of {sorted(ACTIVATION_MODULES)}")
+        for name in ("n_envs", "n_steps", "batch_size", "n_epochs"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"SB3Config field '{name}' = {getattr(self, name)!r} must be at least 1")
+        if self.total_timesteps < self.n_steps * self.n_envs:
+            raise ValueError(
+                f"SB3Config field 'total_timesteps' = {self.total_timesteps} is less than one update: "
+                f"the minimum is n_steps * n_envs = {self.n_steps * self.n_envs}"
+            )
         if (self.n_steps * self.n_envs) % self.batch_size != 0:
             raise ValueError(
                 f"SB3Config field 'batch_size' = {self.batch_size} must divide n_steps * n_envs = {self.n_steps * self.n_envs}"
@@ -94,8 +106,13 @@ class SB3Config:
 
 
 def linear_schedule(start: float, end: float) -> Callable[[float], float]:
-    """SB3 schedule: progress_remaining goes 1 -> 0 over the run."""
-    return lambda progress_remaining: end + (start - end) * progress_remaining
+    """SB3 schedule: progress_remaining goes 1 -> 0 over the run.
+
+    Clamped to [0, 1]: SB3 computes it before each rollout, and the last rollout of a total that is
+    not a multiple of one update starts past the end (a negative progress_remaining, which
+    unclamped gave a rate below `end`, and below zero for a total under one update).
+    """
+    return lambda progress_remaining: end + (start - end) * min(max(progress_remaining, 0.0), 1.0)
 
 
 def wrap_env(venv: VecEnv, config: SB3Config) -> VecEnv:
@@ -174,23 +191,19 @@ def export_sb3_policy(model: PPO, env_config=None, platform_params=None, metadat
 MODEL_FILE = "sb3_model.zip"
 NORMALIZER_FILE = "sb3_vecnormalize.pkl"
 CONFIG_FILE = "sb3_config.json"
-
-
-def _replace_atomically(folder: Path, name: str, write: Callable[[str], None]) -> None:
-    temp = folder / f".{name}.tmp{Path(name).suffix}"
-    write(str(temp))
-    os.replace(temp, folder / name)
+_FOLDER_NAME = re.compile(r"^sb3_(\d+)$")
 
 
 def save_sb3_checkpoint(folder, model: PPO, config: SB3Config) -> Path:
-    """Model (with optimizer), VecNormalize statistics and config, each file replaced atomically."""
+    """Model (with optimizer), VecNormalize statistics and config, each file written atomically."""
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     normalizer = _find_vec_normalize(model.get_env())
     if normalizer is not None:
-        _replace_atomically(folder, NORMALIZER_FILE, normalizer.save)
-    _replace_atomically(folder, CONFIG_FILE, lambda p: Path(p).write_text(json.dumps(asdict(config), sort_keys=True)))
-    _replace_atomically(folder, MODEL_FILE, model.save)  # last: its presence marks a complete checkpoint
+        with atomic_write(folder / NORMALIZER_FILE, "wb") as stream:
+            pickle.dump(normalizer, stream)  # what VecNormalize.save writes, through the atomic writer
+    atomic_write_text(folder / CONFIG_FILE, json.dumps(asdict(config), sort_keys=True))
+    with atomic_write(folder / MODEL_FILE, "wb") as stream:  # last: its presence marks a complete checkpoint
+        model.save(stream)
     return folder / MODEL_FILE
 
 
@@ -201,9 +214,13 @@ def load_sb3_checkpoint(folder, venv: VecEnv, config: SB3Config) -> PPO:
     config_path = folder / CONFIG_FILE
     if not model_path.exists():
         raise CheckpointError(f"{model_path}: checkpoint file not found")
+    if not zipfile.is_zipfile(model_path):  # SB3's own message repeats the path
+        size = model_path.stat().st_size
+        raise CheckpointError(f"{model_path}: not a readable SB3 checkpoint .zip file: "
+                              + ("the file is empty" if size == 0 else f"not a zip archive ({size} bytes)"))
     try:
         stored = json.loads(config_path.read_text())
-    except (OSError, json.JSONDecodeError) as error:
+    except (OSError, ValueError) as error:
         raise CheckpointError(f"{config_path}: checkpoint config is missing or corrupt ({error})") from None
     current = json.loads(json.dumps(asdict(config)))
     for field in sorted(set(stored) | set(current)):
@@ -224,13 +241,37 @@ def load_sb3_checkpoint(folder, venv: VecEnv, config: SB3Config) -> PPO:
     return model
 
 
+class SB3CheckpointFolder:
+    """Numbered SB3 checkpoints sb3_<env steps>/ in one folder, keeping the newest `keep`, so a
+    damaged newest checkpoint still leaves an older one to resume from."""
+
+    def __init__(self, folder, keep: int = 2):
+        self.folder = Path(folder)
+        self.keep = keep
+
+    def all(self) -> list[Path]:
+        """Checkpoint folders, oldest first."""
+        if not self.folder.is_dir():
+            return []
+        found = [(int(m.group(1)), p) for p in self.folder.iterdir() if (m := _FOLDER_NAME.match(p.name))]
+        return [p for _, p in sorted(found)]
+
+    def save(self, model: PPO, config: SB3Config) -> Path:
+        path = save_sb3_checkpoint(self.folder / f"sb3_{model.num_timesteps:012d}", model, config)
+        for old in self.all()[: -self.keep]:
+            shutil.rmtree(old, ignore_errors=True)
+        return path
+
+
 class EpisodeLogCallback(BaseCallback):
     """Collects finished-episode statistics and calls on_update(env_steps, scalars) after every
-    rollout; saves a checkpoint every `checkpoint_every_steps` env steps."""
+    rollout; saves a checkpoint every `checkpoint_every_steps` env steps; ends training at the
+    next env step once `should_stop()` is true (a signal arrived)."""
 
     def __init__(self, on_update: Callable[[int, dict], None] | None, checkpoint: Callable[[PPO], None] | None,
-                 checkpoint_every_steps: int):
+                 checkpoint_every_steps: int, should_stop: Callable[[], bool] | None = None):
         super().__init__()
+        self.should_stop = should_stop
         self.on_update = on_update
         self.checkpoint = checkpoint
         self.checkpoint_every_steps = checkpoint_every_steps
@@ -263,7 +304,7 @@ class EpisodeLogCallback(BaseCallback):
                     self._finished[name] = self._finished.get(name, 0.0) + float(value)
                 self._count += 1
                 self._sums[index] = {}
-        return True
+        return not (self.should_stop is not None and self.should_stop())
 
     def _on_rollout_end(self) -> None:
         now = time.perf_counter()
@@ -284,11 +325,13 @@ class EpisodeLogCallback(BaseCallback):
             self._last_checkpoint_steps = self.num_timesteps
 
 
-def train_sb3(model: PPO, config: SB3Config, on_update=None, checkpoint=None, checkpoint_every_steps: int = 10**7) -> PPO:
-    """Learn until model.num_timesteps reaches config.total_timesteps (continues a loaded model)."""
+def train_sb3(model: PPO, config: SB3Config, on_update=None, checkpoint=None, checkpoint_every_steps: int = 10**7,
+              should_stop=None) -> PPO:
+    """Learn until model.num_timesteps reaches config.total_timesteps (continues a loaded model)
+    or `should_stop()` turns true."""
     remaining = config.total_timesteps - model.num_timesteps
     if remaining > 0:
-        callback = EpisodeLogCallback(on_update, checkpoint, checkpoint_every_steps)
+        callback = EpisodeLogCallback(on_update, checkpoint, checkpoint_every_steps, should_stop)
         # Our callback writes the logs; SB3's default logger would leave an empty folder in the
         # system's temporary directory on every call.
         model.set_logger(Logger(folder=None, output_formats=[]))

@@ -9,10 +9,12 @@ order of operations as the CPU backend (mjquad.backends.mujoco_cpu):
   -> `physics_substeps` substeps of the JAX twin of the CTBR plugin (quad.twin.make_mjx_substep:
      controller output as motor ctrl, drag as xfrc_applied, one RK4 mjx.step each)
   -> the 144 depth rays cast once from the body origin (the drone body excluded): by
-     mjquad.backends.mjx_rays (analytic, the nearest geoms only) when the scene's hittable geoms
-     are planes, spheres, capsules and boxes, else by mjx.ray against every geom (a warning says
+     mjquad.backends.mjx_rays (analytic, the nearest geoms only) for planes, spheres, capsules
+     and boxes and mjquad.backends.mesh_rays (the nearest clusters of triangles) for meshes, the
+     nearest hit of both; with other geom types by mjx.ray against every geom (a warning says
      so); in a world with per-track trunks (MjQuad-ForestRandom-v0) by
-     mjquad.backends.trunk_rays against the current track's trunks
+     mjquad.backends.trunk_rays against the current track's trunks, in a world with per-track
+     obstacles of any pose (MjQuad-MixedRandom) by mjquad.backends.obstacle_rays
   -> task_step -> auto-reset of a finished episode in the same step.
 
 The auto-reset casts no rays: under vmap every environment would pay for them at every step.
@@ -54,8 +56,8 @@ import numpy as np
 from gymnasium import spaces
 from mujoco import mjx
 
-from mjquad.envs import (MULTI_TRACK_PREFIX, RANDOM_FAMILIES, SCENES, VERSION, env_ids,
-                         random_world, resolve_tracks)
+from mjquad.envs import (MULTI_TRACK_PREFIX, RANDOM_FAMILIES, SCENES, UnknownEnvIdError,
+                         parse_env_id, random_world, resolve_tracks)
 from mjquad.quad.controller import normalized_to_ctbr
 from mjquad.quad.model import quad_index
 from mjquad.backends.mjx_rays import (
@@ -65,6 +67,15 @@ from mjquad.backends.mjx_rays import (
     scene_max_candidates,
     unsupported_geom_types,
 )
+from mjquad.backends.mesh_rays import (
+    MESH,
+    MeshRayScene,
+    build_mesh_ray_scene,
+    cast_mesh_rays,
+    mesh_geoms,
+    merge_casts,
+)
+from mjquad.backends.obstacle_rays import BOX_CANDIDATES, CAPSULE_CANDIDATES, cast_obstacle_rays
 from mjquad.backends.trunk_rays import cast_trunk_rays
 from mjquad.backends.mjx_start_depths import (
     expand_pooled,
@@ -79,7 +90,8 @@ from mjquad.task.checkpoints import (
     initial_checkpoint_store,
     sample_episode_starts,
 )
-from mjquad.task.config import TaskConfig, default_task_config
+from mjquad.task.config import TaskConfig, versioned_task_config
+from mjquad.task.mixed_obstacles import ObstacleSet
 from mjquad.task.observation import (
     NUM_RAYS,
     observation_size,
@@ -88,6 +100,9 @@ from mjquad.task.observation import (
     yaw_quaternion,
 )
 from mjquad.task.reward import REWARD_TERMS
+from mjquad.task.dynamics_randomization import NUM_UNIFORMS, draw_dynamics
+from mjquad.task.latency import delayed_actions, initial_action_buffer
+from mjquad.task.sensors import SensorDraws, sense
 from mjquad.task.step import PhysicsState, TaskState, begin_episodes, context_as, task_step
 from mjquad.task.world import TaskWorld, load_task_world, world_model
 from mjquad.track import list_tracks
@@ -99,17 +114,14 @@ STEP_METRICS = ("speed_mps", "waypoints_passed", "waypoint_passed", "arclength_m
                 "distance_to_path_m")
 # Culling of the depth cast (mjquad.backends.mjx_rays): geoms within ray range of the drone, and
 # how many of them the culling dropped (> 0: depth may miss an obstacle; raise the scene's
-# max_candidates). Both -1 on the mjx.ray path, 0 without depth.
+# max_candidates). In mesh scenes they add the triangle clusters (of up to 32 triangles, see
+# mjquad.backends.mesh_rays) to the primitive geoms. Both -1 on the mjx.ray path, 0 without depth.
 DEPTH_METRICS = ("depth_geoms_in_range", "depth_geoms_culled")
 # Trunks of the current track the rays test per step in the procedural forests. The most within
 # the 10 m ray range was 28 at 2,000 points in each of 64 variants' flight volumes
 # (tests/test_forest_random.py) and 30 over seeds 0..1023, so culling drops none there; a
 # denser ForestDistribution needs more (metrics["depth_geoms_culled"] counts what is dropped).
 TRUNK_CANDIDATES = 32
-
-
-class UnknownEnvIdError(ValueError):
-    """An environment ID that mjquad does not provide."""
 
 
 class MjxState(NamedTuple):
@@ -179,6 +191,8 @@ class MjxQuadEnv:
         self._fixed_checkpoints = self.world.fixed_checkpoints
         self._ray_scene = (None if self.world.context.trunks is not None
                            else self._build_ray_scene(forward, max_ray_candidates))
+        self._mesh_scene = (None if self._ray_scene is None
+                            else self._build_mesh_scene(forward))
         self._substep = make_mjx_substep(self.model, self.platform)
         self._context = context_as(self.world.context, jnp)  # every array on the JAX device
         self._trunks = self._context.trunks  # None: the scene's static obstacles
@@ -213,23 +227,36 @@ class MjxQuadEnv:
     def _build_ray_scene(self, data: mujoco.MjData, max_candidates) -> RayScene | None:
         """The static geoms for mjx_rays (poses from `data`, after mj_forward), or None (mjx.ray
         path) for other geom types."""
-        missing = unsupported_geom_types(self.model, self.index.body_id)
+        missing = unsupported_geom_types(self.model, self.index.body_id, skip_types=(MESH,))
         if missing:
-            warnings.warn(f"scene {self.world.scene.name} has hittable geoms of types {missing}: "
-                          "depth rays fall back to mjx.ray against every geom (slow)",
-                          stacklevel=3)
+            warnings.warn(f"scene {self.world.scene.name} has hittable geoms of types {missing}, "
+                          "which neither mjx_rays nor mesh_rays casts: depth rays fall back to "
+                          "mjx.ray against every geom (slow)", stacklevel=3)
             return None
         if max_candidates == "scene":
             max_candidates = scene_max_candidates(self.world.scene.name)
         return build_ray_scene(self.model, data, self.index.body_id,
-                               self.config.depth_max_range_m, max_candidates)
+                               self.config.depth_max_range_m, max_candidates,
+                               skip_types=(MESH,))
+
+    def _build_mesh_scene(self, data: mujoco.MjData) -> MeshRayScene | None:
+        """The triangle clusters of the scene's mesh geoms for mesh_rays, or None without any."""
+        if mesh_geoms(self.model, self.index.body_id).size == 0:
+            return None
+        return build_mesh_ray_scene(self.model, data, self.index.body_id,
+                                    self.config.depth_max_range_m)
 
     @property
     def depth_caster(self) -> str:
-        """Which path casts the depth rays: "trunk_rays", "mjx_rays" or "mjx.ray"."""
+        """Which path casts the depth rays: "obstacle_rays", "trunk_rays", "mjx_rays",
+        "mjx_rays+mesh_rays" (primitives and mesh triangles) or "mjx.ray"."""
+        if isinstance(self._trunks, ObstacleSet):
+            return "obstacle_rays"
         if self._trunks is not None:
             return "trunk_rays"
-        return "mjx.ray" if self._ray_scene is None else "mjx_rays"
+        if self._ray_scene is None:
+            return "mjx.ray"
+        return "mjx_rays" if self._mesh_scene is None else "mjx_rays+mesh_rays"
 
     # ----- physics: the backend's own part -----
     def _write_start(self, position_m, quaternion, velocity_mps, body_rates_radps) -> mjx.Data:
@@ -240,11 +267,12 @@ class MjxQuadEnv:
             jnp.concatenate([velocity_mps, body_rates_radps]))
         return data.replace(qpos=qpos, qvel=qvel)
 
-    def _run_substeps(self, data: mjx.Data, command, rotor_speeds, drag):
-        """`physics_substeps` twin substeps with the CTBR command (4,) held."""
+    def _run_substeps(self, data: mjx.Data, command, rotor_speeds, drag, dynamics=None):
+        """`physics_substeps` twin substeps with the CTBR command (4,) held; dynamics (7,): the
+        episode's true dynamics (None: nominal)."""
         def substep(_, carry):
             data, rotor_speeds = carry
-            return self._substep(self.mjx_model, data, command, rotor_speeds, drag)
+            return self._substep(self.mjx_model, data, command, rotor_speeds, drag, dynamics)
 
         return jax.lax.fori_loop(0, self.config.physics_substeps, substep, (data, rotor_speeds))
 
@@ -271,6 +299,12 @@ class MjxQuadEnv:
             return jnp.full((NUM_RAYS,), -1.0), {name: zero for name in DEPTH_METRICS}
         rotation = rotation_matrix_from_quaternion(quaternion, jnp)  # (3, 3)
         directions = self._context.ray_directions_body @ rotation.T  # (144, 3) world
+        if isinstance(self._trunks, ObstacleSet):
+            depths, in_range, culled = cast_obstacle_rays(
+                self._trunks, jnp.asarray(track_id)[None], position_m[None], directions[None],
+                self.config.depth_max_range_m, jnp, (CAPSULE_CANDIDATES, BOX_CANDIDATES))
+            return depths[0], {"depth_geoms_in_range": in_range[0].astype(jnp.float32),
+                               "depth_geoms_culled": culled[0].astype(jnp.float32)}
         if self._trunks is not None:
             depths, in_range, culled = cast_trunk_rays(
                 self._trunks, jnp.asarray(track_id)[None], position_m[None], directions[None],
@@ -279,6 +313,8 @@ class MjxQuadEnv:
                                "depth_geoms_culled": culled[0].astype(jnp.float32)}
         if self._ray_scene is not None:
             cast = cast_rays(self._ray_scene, position_m, directions)
+            if self._mesh_scene is not None:
+                cast = merge_casts(cast, cast_mesh_rays(self._mesh_scene, position_m, directions))
             return cast.distance_m, {
                 "depth_geoms_in_range": cast.in_range.astype(jnp.float32),
                 "depth_geoms_culled": cast.culled_in_range.astype(jnp.float32)}
@@ -350,6 +386,39 @@ class MjxQuadEnv:
         return (data, start.rotor_speeds_radps[0], start.drag_coefficients[0], task,
                 observation[0], start.from_checkpoint[0])
 
+    def _sense(self, key, observation, depths_m, held_depths_m, step_count):
+        """Observation (1, obs) through the sensor models (mjquad.task.sensors), with the
+        random numbers drawn from `key`; returns (observation, held depth image (1, 16))."""
+        keys = jax.random.split(key, 4)
+        draws = SensorDraws(jax.random.normal(keys[0], (1, NUM_RAYS)),
+                            jax.random.uniform(keys[1], (1, NUM_RAYS)),
+                            jax.random.normal(keys[2], (1, 3)), jax.random.normal(keys[3], (1, 3)))
+        return sense(self.config, observation, depths_m, held_depths_m, step_count, draws,
+                     self._context.ray_directions_body, jnp)
+
+    def _sense_start(self, key, observation):
+        """A new episode's first observation (obs,) through the sensor models: its true depth
+        is the pooled image in the observation (starts cast no rays, see mjx_start_depths)."""
+        depths = jnp.full((1, NUM_RAYS), -1.0)
+        if self.config.uses_depth:
+            depths = expand_pooled(observation[None, 18:34])
+        sensed, held = self._sense(key, observation[None], depths, jnp.zeros((1, 16)),
+                                   jnp.zeros((1,), jnp.int32))
+        return sensed[0], held
+
+    def _start_latency(self, key) -> dict:
+        """info entries of a new episode's control latency (mjquad.task.latency): the hover
+        action buffer (max + 1, 4) and the delay () int32 drawn from `key`."""
+        max_steps = self.config.control_latency_max_steps
+        return {"action_buffer": initial_action_buffer(self.platform, max_steps, 1, jnp)[0]
+                .astype(jnp.float32),
+                "latency_steps": jax.random.randint(key, (), 0, max_steps + 1, jnp.int32)}
+
+    def _start_dynamics(self, key):
+        """A new episode's true dynamics (7,) drawn from `key` (mjquad.task.dynamics_randomization)."""
+        uniforms = jax.random.uniform(key, (1, NUM_UNIFORMS))
+        return draw_dynamics(self.config, uniforms, jnp)[0].astype(jnp.float32)
+
     def initial_training_progress(self) -> float:
         """Training progress the speed limit starts from (1 in evaluation: the final v_max)."""
         return 1.0 if self.config.eval_mode else float(self.config.training_progress)
@@ -373,6 +442,10 @@ class MjxQuadEnv:
             track_mask = jnp.arange(self.num_variants) == variant
         data, rotor_speeds, drag, task, obs, from_checkpoint = self._start_episode(
             start_key, self._initial_store, self._initial_checkpoint_depths, progress, track_mask)
+        held_depths = None
+        if self.config.has_sensor_models:  # static: the default task draws nothing more
+            rng, sensor_key = jax.random.split(rng)
+            obs, held_depths = self._sense_start(sensor_key, obs)
         zero = jnp.zeros((), jnp.float32)
         metrics = {f"reward/{name}": zero for name in REWARD_TERMS}
         metrics.update({name: zero for name in TERMINATION_METRICS + STEP_METRICS + DEPTH_METRICS})
@@ -386,6 +459,14 @@ class MjxQuadEnv:
             "speed_limit_mps": task.speed_limit_mps[0].astype(jnp.float32),
             "track_mask": track_mask,
         }
+        if held_depths is not None:
+            info["held_depths_m"] = held_depths  # (1, 16) depth image the sensor models hold
+        if self.config.control_latency_max_steps > 0:  # static, as above
+            rng, latency_key = jax.random.split(rng)
+            info.update(self._start_latency(latency_key))
+        if self.config.randomizes_dynamics:  # static, as above
+            rng, dynamics_key = jax.random.split(rng)
+            info["dynamics"] = self._start_dynamics(dynamics_key)  # (7,)
         state = MjxState(obs=obs, reward=zero, terminated=zero, truncated=zero, metrics=metrics,
                          info=info, physics=data, rotor_speeds_radps=rotor_speeds,
                          drag_coefficients=drag, task=task,
@@ -402,9 +483,16 @@ class MjxQuadEnv:
         action = jnp.asarray(action, dtype=jnp.float32)
         finite_action = jnp.all(jnp.isfinite(action))
         action = jnp.where(finite_action, action, 0.0)
+        latency = self.config.control_latency_max_steps > 0  # static
+        if latency:
+            applied, action_buffer = delayed_actions(
+                state.info["action_buffer"][None], action[None],
+                state.info["latency_steps"][None], jnp)
+            action = applied[0]
         command = normalized_to_ctbr(action, self.platform, jnp)  # clips to [-1, 1] first
         data, rotor_speeds = self._run_substeps(state.physics, command, state.rotor_speeds_radps,
-                                                state.drag_coefficients)
+                                                state.drag_coefficients,
+                                                state.info.get("dynamics"))
         physics = self._read(data, rotor_speeds)
         depths, depth_counts = self._depths(physics, state.task.track_id)
         rng, store_key, reset_key = jax.random.split(state.rng, 3)
@@ -434,6 +522,13 @@ class MjxQuadEnv:
         def pick(new, old):
             return jax.tree.map(lambda a, b: jnp.where(done, a, b), new, old)
 
+        observation = result.observation
+        if self.config.has_sensor_models:  # static: the default task draws nothing more
+            rng, sensor_key, start_sensor_key = jax.random.split(rng, 3)
+            observation, held = self._sense(sensor_key, observation, depths,
+                                            state.info["held_depths_m"], result.state.step_count)
+            new_obs, new_held = self._sense_start(start_sensor_key, new_obs)
+            result = result._replace(observation=observation)
         obs = pick(new_obs, result.observation[0])
         task = pick(new_task, result.state)
         nonfinite = jnp.logical_not(finite_action).astype(jnp.float32)
@@ -453,6 +548,16 @@ class MjxQuadEnv:
             track_id=task.track_id[0],
             speed_limit_mps=task.speed_limit_mps[0].astype(jnp.float32),
         )
+        if self.config.has_sensor_models:
+            info["held_depths_m"] = pick(new_held, held)
+        if latency:
+            rng, latency_key = jax.random.split(rng)
+            new_latency = self._start_latency(latency_key)
+            info["action_buffer"] = pick(new_latency["action_buffer"], action_buffer[0])
+            info["latency_steps"] = pick(new_latency["latency_steps"], state.info["latency_steps"])
+        if self.config.randomizes_dynamics:
+            rng, dynamics_key = jax.random.split(rng)
+            info["dynamics"] = pick(self._start_dynamics(dynamics_key), state.info["dynamics"])
         return MjxState(
             obs=obs,
             reward=result.reward[0].astype(jnp.float32),
@@ -470,9 +575,9 @@ class MjxQuadEnv:
         )
 
 
-def _config(config: TaskConfig | None, overrides: dict) -> TaskConfig:
+def _config(config: TaskConfig | None, overrides: dict, version: str) -> TaskConfig:
     if config is None:
-        return default_task_config(**overrides)
+        return versioned_task_config(version, **overrides)
     return dataclasses.replace(config, **overrides) if overrides else config
 
 
@@ -485,14 +590,12 @@ def make_env(env_id: str, track=None, tracks=None, config: TaskConfig | None = N
     forest_gen tracks per reset, or the 2 eval-enabled ones with eval_mode=True.
     MjQuad-ForestRandom-v0 samples one of num_variants procedural forests (seeds first_seed..;
     processes: see mjquad.envs.random_world)."""
-    family = env_id.removeprefix("MjQuad-").removesuffix(f"-{VERSION}")
-    if env_id not in env_ids():
-        raise UnknownEnvIdError(f"unknown env id '{env_id}'; available: {', '.join(env_ids())}")
+    family, version = parse_env_id(env_id)
     if family in RANDOM_FAMILIES:
         if track is not None or tracks is not None:
             raise ValueError(f"{env_id} draws its own tracks; it takes num_variants and "
                              f"first_seed, not track={track!r} / tracks={tracks!r}")
-        world = random_world(family, num_variants, first_seed, config, processes,
+        world = random_world(family, num_variants, first_seed, config, processes, version,
                              **task_overrides)
         return MjxQuadEnv((), platform=platform, world=world)
     if family in MULTI_TRACK_PREFIX:
@@ -500,7 +603,7 @@ def make_env(env_id: str, track=None, tracks=None, config: TaskConfig | None = N
         names = [name for name in list_tracks(scene) if name.startswith(prefix)]
     else:
         names = resolve_tracks(SCENES[family], track, tracks)
-    return MjxQuadEnv(names, _config(config, task_overrides), platform)
+    return MjxQuadEnv(names, _config(config, task_overrides, version), platform)
 
 
 class MjxVectorEnv:

@@ -217,31 +217,37 @@ class RayScene:
         return sum(len(group.geom_ids) for group in self.groups)
 
 
-def unsupported_geom_types(model: mujoco.MjModel, exclude_body: int) -> list[str]:
-    """Names of the hittable geom types (see static_rays.hittable_geoms) this caster lacks."""
+def unsupported_geom_types(model: mujoco.MjModel, exclude_body: int,
+                           skip_types: tuple = ()) -> list[str]:
+    """Names of the hittable geom types (see static_rays.hittable_geoms) this caster lacks,
+    leaving out skip_types (geom types another caster handles, e.g. meshes)."""
     types = np.unique(model.geom_type[hittable_geoms(model, exclude_body)])
-    return [mujoco.mjtGeom(int(t)).name for t in types if int(t) not in SUPPORTED_TYPES]
+    return [mujoco.mjtGeom(int(t)).name for t in types
+            if int(t) not in SUPPORTED_TYPES and int(t) not in skip_types]
 
 
 def build_ray_scene(model: mujoco.MjModel, data: mujoco.MjData, exclude_body: int,
-                    max_range_m: float, max_candidates: int | None = None) -> RayScene:
+                    max_range_m: float, max_candidates: int | None = None,
+                    skip_types: tuple = ()) -> RayScene:
     """The hittable geoms of `model` at their poses in `data` (after mj_forward), grouped by type.
 
     exclude_body: the body whose geoms the rays ignore (the drone), -1 for none; max_range_m:
     hits beyond it read -1; max_candidates: geoms of each type kept per ray origin (None: all,
-    no culling). Raises UnsupportedGeomError for types other than plane, sphere, capsule, box,
-    and RayModelError for a hittable geom that is not welded to the world.
+    no culling); skip_types: geom types left out (cast by another caster, e.g. meshes by
+    mjquad.backends.mesh_rays). Raises UnsupportedGeomError for other types than plane, sphere,
+    capsule, box and skip_types, and RayModelError for a hittable geom that is not welded to the world.
     """
     if not (np.isfinite(max_range_m) and max_range_m > 0):
         raise RayModelError(f"max_range_m must be a positive number, got {max_range_m!r}")
     if max_candidates is not None and int(max_candidates) < 1:
         raise RayModelError(f"max_candidates must be >= 1 or None, got {max_candidates!r}")
-    missing = unsupported_geom_types(model, exclude_body)
+    missing = unsupported_geom_types(model, exclude_body, skip_types)
     if missing:
         handled = [mujoco.mjtGeom(t).name for t in SUPPORTED_TYPES]
         raise UnsupportedGeomError(f"model has hittable geoms of types {missing}; the JAX ray "
                                    f"caster handles {handled}")
     ids = hittable_geoms(model, exclude_body)
+    ids = ids[~np.isin(model.geom_type[ids], np.asarray(skip_types, dtype=int))]
     moving = ids[model.body_weldid[model.geom_bodyid[ids]] != 0]
     if moving.size:
         names = [model.geom(int(i)).name or f"#{int(i)}" for i in moving[:5]]

@@ -14,7 +14,8 @@ The rays go to mjquad.backends.static_rays (C; the obstacles' bounds computed on
 ray-geom functions): a distance within the depth range equals mj_ray's exactly, and a hit beyond
 the range reads -1 like a miss (the task maps both to the range). In a world with per-track
 trunks (MjQuad-ForestRandom-v0: every track its own forest) they go to
-mjquad.backends.trunk_rays (NumPy, the same functions) against each env's current track.
+mjquad.backends.trunk_rays (NumPy, the same functions) against each env's current track; with
+per-track obstacles of any pose (MjQuad-MixedRandom) to mjquad.backends.obstacle_rays.
 
 `MjQuadEnv` steps one mujoco.MjData with mj_step. `MjQuadVectorEnv` steps N simulations of the
 drone-only physics_model on a mujoco.batch.Batch thread pool (GIL released) with Batch.step,
@@ -42,6 +43,7 @@ from gymnasium.vector.utils import batch_space
 
 from mjquad.backends.cpu_library import cpu_library
 from mjquad.backends.static_rays import StaticRayCaster
+from mjquad.backends.obstacle_rays import cast_obstacle_rays
 from mjquad.backends.trunk_rays import cast_trunk_rays
 from mjquad.quad.controller import normalized_to_ctbr
 from mjquad.quad.model import quad_index
@@ -53,10 +55,15 @@ from mjquad.task.checkpoints import (
     sample_episode_starts,
 )
 from mjquad.task.config import TaskConfig
+from mjquad.task.dynamics_randomization import NUM_UNIFORMS, draw_dynamics, nominal_dynamics
+from mjquad.task.latency import delayed_actions, initial_action_buffer
+from mjquad.task.mixed_obstacles import ObstacleSet
 from mjquad.task.observation import observation_size, rotation_matrix_from_quaternion
 from mjquad.task.reward import REWARD_TERMS
+from mjquad.task.sensors import depth_image, draw_sensor_noise, sense
 from mjquad.task.step import PhysicsState, StepResult, begin_episodes, task_step
 from mjquad.task.world import TaskWorld, load_task_world, world_model
+from mjquad.viewer import LiveViewer, require_display
 
 # MuJoCo warnings that mean the state blew up (MuJoCo then resets the simulation by itself).
 _INSTABILITY_WARNINGS = (
@@ -65,6 +72,7 @@ _INSTABILITY_WARNINGS = (
     int(mujoco.mjtWarning.mjWARN_BADQACC),
 )
 RENDER_CAMERAS = ("chase", "onboard")
+RENDER_MODES = ("human", "rgb_array", "depth_array")
 
 
 class ActionError(ValueError):
@@ -124,6 +132,10 @@ class _SinglePhysics:
         d.plugin_state[ix.drag_coeff_slice] = start.drag_coefficients[0]
         mujoco.mj_forward(self.model, d)
 
+    def write_dynamics(self, ids, dynamics) -> None:
+        """The true dynamics (1, 7) of the episode (mjquad.task.dynamics_randomization)."""
+        self.data.plugin_state[self.index.dynamics_slice] = dynamics[0]
+
     def step(self, commands) -> np.ndarray:
         """Run the substeps with ctrl = commands (1, 4); returns ok (1,) bool."""
         d = self.data
@@ -182,6 +194,10 @@ class _BatchPhysics:
         self._plugin_state[ids, ix.rotor_speed_slice] = start.rotor_speeds_radps
         self._plugin_state[ids, ix.drag_coeff_slice] = start.drag_coefficients
 
+    def write_dynamics(self, ids, dynamics) -> None:
+        """The true dynamics (n, 7) of envs `ids` (mjquad.task.dynamics_randomization)."""
+        self._plugin_state[ids, self.index.dynamics_slice] = dynamics
+
     def step(self, commands) -> np.ndarray:
         before = self._instability_counts()
         self._ctrl[:, self._actuators] = commands
@@ -227,6 +243,16 @@ class CpuTaskRunner:
         self.speed_limit_mps = self.config.speed_limit_mps()
         self.track_masks = None  # (N, T) bool of pin_tracks, else world.enabled_tracks for all
         self.state = None
+        self.depths_m = None  # (N, 144) the rays the last observation was built from (m, -1: miss)
+        # (N, 16) pooled depth the sensor models last showed (held between depth updates)
+        self.held_depths_m = np.zeros((self.num_envs, 16))
+        # Control latency (mjquad.task.latency): the last actions, newest first, and each
+        # episode's delay in control steps.
+        self.action_buffer = initial_action_buffer(
+            world.platform, self.config.control_latency_max_steps, self.num_envs)
+        self.latency_steps = np.zeros(self.num_envs, dtype=np.int64)
+        # (N, 7) each episode's true dynamics (mjquad.task.dynamics_randomization)
+        self.dynamics = nominal_dynamics(self.num_envs)
         self.from_checkpoint = np.zeros(self.num_envs, dtype=bool)
         self.physics_state = None
 
@@ -261,12 +287,34 @@ class CpuTaskRunner:
         trunks = self.world.context.trunks
         if trunks is not None:
             directions = np.einsum("nij,rj->nri", rotation, self.world.context.ray_directions_body)
-            depths, _, _ = cast_trunk_rays(trunks, track_id, physics.position_m, directions,
-                                           self.config.depth_max_range_m)
+            cast = cast_obstacle_rays if isinstance(trunks, ObstacleSet) else cast_trunk_rays
+            depths, _, _ = cast(trunks, track_id, physics.position_m, directions,
+                                self.config.depth_max_range_m)
             return depths
         # The caster turns the body-frame directions itself (per env, inside its threads).
         return self.physics.cast_body(physics.position_m, rotation,
                                       self.world.context.ray_directions_body)
+
+    def _keep_depths(self, ids, depths) -> None:
+        if self.depths_m is None:
+            self.depths_m = np.full((self.num_envs, depths.shape[-1]), -1.0)
+        self.depths_m[ids] = depths
+
+    def _sense(self, ids, observation, depths, step_count) -> np.ndarray:
+        """The observations of envs `ids` through the sensor models (mjquad.task.sensors),
+        with each env's random numbers drawn from its own Generator."""
+        draws = [draw_sensor_noise(self.rngs[i]) for i in ids]
+        draws = type(draws[0])(*(np.concatenate(parts) for parts in zip(*draws)))
+        observation, pooled = sense(self.config, observation, depths, self.held_depths_m[ids],
+                                    step_count, draws, self.world.context.ray_directions_body)
+        self.held_depths_m[ids] = pooled
+        return observation
+
+    def set_dynamics(self, ids, dynamics) -> None:
+        """Fly envs `ids` with true dynamics (n, 7) until their next reset (reset draws them
+        where the config randomizes dynamics; tests set MJX's draws to compare the backends)."""
+        self.dynamics[ids] = dynamics
+        self.physics.write_dynamics(ids, np.asarray(dynamics, dtype=np.float64))
 
     def reset(self, ids) -> np.ndarray:
         """Start new episodes for envs `ids` (int array); returns their observations."""
@@ -280,12 +328,22 @@ class CpuTaskRunner:
         start = sample_episode_starts(world.bank, store, uniforms, enabled,
                                       self.config.reset_probability, world.hover_rotor_speed_radps,
                                       world.drag_low, world.drag_high)
+        max_latency = self.config.control_latency_max_steps
+        if max_latency > 0:  # the default task draws nothing more
+            self.latency_steps[ids] = [self.rngs[i].integers(0, max_latency + 1) for i in ids]
+            self.action_buffer[ids] = initial_action_buffer(world.platform, max_latency, len(ids))
         self.physics.write_start(ids, start)
+        if self.config.randomizes_dynamics:  # the default task draws nothing more
+            uniforms = np.stack([self.rngs[i].random(NUM_UNIFORMS) for i in ids])
+            self.set_dynamics(ids, draw_dynamics(self.config, uniforms))
         start_physics = PhysicsState(start.position_m, start.quaternion, start.velocity_mps,
                                      start.body_rates_radps, start.rotor_speeds_radps)
         depths = self._depths(start_physics, start.track_id)
+        self._keep_depths(ids, depths)
         state, observation = begin_episodes(self.config, world.context, start, depths,
                                             self.speed_limit_mps, nthread=self.nthread)
+        if self.config.has_sensor_models:
+            observation = self._sense(ids, observation, depths, np.zeros(len(ids), np.int64))
         if self.state is None:
             self.state = type(state)(*(np.array(field) for field in state))  # covers every env
         else:
@@ -297,16 +355,24 @@ class CpuTaskRunner:
     def step(self, actions) -> StepResult:
         """Advance every env by one control step; returns the task's StepResult (NumPy)."""
         actions = check_actions(actions, self.num_envs)
+        if self.config.control_latency_max_steps > 0:
+            actions, self.action_buffer = delayed_actions(self.action_buffer, actions,
+                                                          self.latency_steps)
         commands = normalized_to_ctbr(actions, self.world.platform)
         ok = self.physics.step(commands)
         physics = self.physics.read()
         depths = self._depths(physics, self.state.track_id)
+        self.depths_m = np.array(depths)
         store_uniform = np.array([rng.random() for rng in self.rngs])
         # The runner keeps only the returned store, so its rows are written in place.
         store = None if self.world.fixed_checkpoints else self.checkpoints
         result = task_step(self.config, self.world.context, self.state, physics, depths,
                            store, store_uniform, xp=np, physics_ok=ok,
                            nthread=self.nthread, checkpoints_in_place=True)
+        if self.config.has_sensor_models:
+            observation = self._sense(np.arange(self.num_envs), result.observation, depths,
+                                      result.state.step_count)
+            result = result._replace(observation=observation)
         self.state = result.state
         if store is not None:
             self.checkpoints = result.checkpoints
@@ -334,24 +400,39 @@ def _spaces(config: TaskConfig):
     return observation, action
 
 
+def _refuse_options(options) -> None:
+    if options:
+        raise ValueError(f"reset: option(s) {', '.join(map(repr, sorted(options)))} not supported; reset "
+                         "takes no options (choose tracks when making the env: track=... or tracks=[...])")
+
+
 class MjQuadEnv(gymnasium.Env):
     """Perception-aware quadrotor flight on one track set, one simulation (MuJoCo CPU).
 
-    tracks: track names or paths (one scene); config: TaskConfig; render_mode: None or
-    "rgb_array"; render_camera: "chase" (behind and above the drone) or "onboard" (the depth
-    camera's view); render_width/height: pixels; world: a TaskWorld to fly instead of loading
+    tracks: track names or paths (one scene); config: TaskConfig; render_mode: None, "human" (a
+    live MuJoCo passive viewer following the drone, paced to real time; needs a display),
+    "rgb_array" ((render_height, render_width, 3) uint8 of render_camera) or "depth_array" (the
+    onboard depth grid the last observation was built from (true distances, before the sensor
+    models of mjquad.task.sensors), (12, 12) float32 in metres within
+    [0, depth_max_range_m], row 0 at the top, column 0 at the left, a miss reads the range);
+    render_camera: "chase" (behind and above the drone) or "onboard" (the depth camera's view);
+    render_width/height: pixels; world: a TaskWorld to fly instead of loading
     `tracks` (config and platform are then the world's), e.g. procedural forests
     (mjquad.task.forest_random).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
+    # render_fps is 1 / control_dt_s of the config (set per instance): one frame per step.
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 100}
 
     def __init__(self, tracks: Sequence[str], config: TaskConfig | None = None,
                  render_mode: str | None = None, render_camera: str = "chase",
                  render_width: int = 640, render_height: int = 480, platform=None,
                  world: TaskWorld | None = None):
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, "
+                             f"got {render_mode!r}")
+        if render_mode == "human":
+            require_display()  # before the world loads: the error is the first thing seen
         if render_camera not in RENDER_CAMERAS:
             raise ValueError(f"render_camera must be one of {RENDER_CAMERAS}, got {render_camera!r}")
         self.world = world if world is not None else load_task_world(tracks, config, platform)
@@ -366,6 +447,8 @@ class MjQuadEnv(gymnasium.Env):
         self.render_camera = render_camera
         self.render_size = (int(render_height), int(render_width))
         self._renderer = None
+        self._episode_over = False
+        self._viewer = None
 
     @property
     def data(self) -> mujoco.MjData:
@@ -380,28 +463,48 @@ class MjQuadEnv(gymnasium.Env):
         self.runner.set_training_progress(progress)
 
     def reset(self, *, seed=None, options=None):
+        """Gymnasium reset. No reset options are supported (the tracks are chosen when the env is
+        made: gym.make(ID, track=...) or tracks=[...]); any option is refused with a ValueError
+        rather than ignored."""
+        _refuse_options(options)
         super().reset(seed=seed)
         if seed is not None:
             self.runner.seed([seed])
+        self._episode_over = False
         observation = self.runner.reset(np.array([0]))
         info = {"track": self.world.track_names[int(self.runner.state.track_id[0])],
                 "from_checkpoint": bool(self.runner.from_checkpoint[0]),
                 "speed_limit_mps": float(self.runner.speed_limit_mps)}
+        if self.render_mode == "human":
+            self.render()
         return observation[0], info
 
     def step(self, action):
         if self.runner.state is None:
             raise gymnasium.error.ResetNeeded("call reset() before step()")
+        if self._episode_over:  # the simulation past a crash or the time limit means nothing
+            raise gymnasium.error.ResetNeeded("step() after the episode ended (terminated or truncated); "
+                                              "call reset() first")
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (4,):
             raise ActionError(f"action must have shape (4,), got {action.shape}")
         result = self.runner.step(action[None, :])
         info = {key: value[0].item() for key, value in self.runner.infos(result).items()}
         info["track"] = self.world.track_names[int(result.state.track_id[0])]
-        return (result.observation[0].astype(np.float32), float(result.reward[0]),
-                bool(result.termination.terminated[0]), bool(result.termination.truncated[0]), info)
+        terminated, truncated = bool(result.termination.terminated[0]), bool(result.termination.truncated[0])
+        self._episode_over = terminated or truncated
+        if self.render_mode == "human":
+            self.render()
+        return result.observation[0].astype(np.float32), float(result.reward[0]), terminated, truncated, info
 
     def render(self):
+        if self.render_mode == "human":
+            self._render_human()
+            return None
+        if self.render_mode == "depth_array":
+            if self.runner.depths_m is None:
+                raise gymnasium.error.ResetNeeded("call reset() before render()")
+            return depth_image(self.runner.depths_m[0], self.config.depth_max_range_m)
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
@@ -416,6 +519,14 @@ class MjQuadEnv(gymnasium.Env):
         else:
             self._renderer.update_scene(data, camera=self._chase_camera(data))
         return self._renderer.render()
+
+    def _render_human(self) -> None:
+        data = self.physics.data
+        if self._viewer is None:
+            self._viewer = LiveViewer(self.model, data, self.physics.index.body_id,
+                                      self.metadata["render_fps"])
+        body_x = data.xmat[self.physics.index.body_id].reshape(3, 3)[:, 0]
+        self._viewer.sync(heading_rad=float(np.arctan2(body_x[1], body_x[0])))
 
     def _chase_camera(self, data) -> mujoco.MjvCamera:
         """A camera 3 m behind and above the drone, looking along its heading."""
@@ -432,6 +543,9 @@ class MjQuadEnv(gymnasium.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
 
 
 class MjQuadVectorEnv(VectorEnv):
@@ -476,6 +590,8 @@ class MjQuadVectorEnv(VectorEnv):
         self.runner.set_training_progress(progress)
 
     def reset(self, *, seed=None, options=None):
+        """Reset every env. No reset options are supported (see MjQuadEnv.reset)."""
+        _refuse_options(options)
         if seed is not None:
             seeds = list(seed) if isinstance(seed, (list, tuple)) else [
                 seed + i for i in range(self.num_envs)]

@@ -46,7 +46,8 @@ class PolynomialSettings:
     rate_margin: float = 0.6  # share of the roll/pitch rate limit the plan may use
     check_dt_s: float = 0.005  # sampling step of the feasibility check (unscaled time)
     min_knot_gap_m: float = 0.05  # knots closer than this are merged
-    clearance_margin_m: float = 0.05  # wanted clearance of the plan beyond the collision radius
+    # Wanted clearance of the plan beyond the collision radius, for tracks without clearance_m.
+    clearance_margin_m: float = 0.05
     refinements: int = 6  # knot-insertion rounds where the plan comes too close to obstacles
 
 
@@ -201,14 +202,16 @@ def plan_polynomial(track: Track, platform: Platform,
     """Plan the baseline's trajectory for a track.
 
     sdf_fn: optional points (..., 3) -> signed distance (...,) m of the scene. With it, segments
-    whose polynomial comes closer than collision radius + clearance_margin_m to an obstacle get
+    whose polynomial comes closer than collision radius + the track's clearance_m (or
+    settings.clearance_margin_m for a track without one) to an obstacle get
     an extra knot at their middle (on the guiding path), and the plan is redone, up to
     `refinements` times (the knot-insertion scheme of Richter, Bry & Roy, 2013).
     """
     path = geometry.path_arrays(np.asarray(track.guiding_path, dtype=np.float64))
     arclengths, waypoint_s = knot_arclengths(track, path, settings)
     start_speed = float(np.linalg.norm(track.start_velocity))
-    clearance_m = platform.collision_radius_m + settings.clearance_margin_m
+    margin_m = settings.clearance_margin_m if track.clearance_m is None else track.clearance_m
+    clearance_m = platform.collision_radius_m + margin_m
     for _ in range(settings.refinements + 1):
         knots = knots_at(track, path, arclengths, waypoint_s)
         nominal = minimum_snap(knots, allocate_durations(knots, start_speed, settings),

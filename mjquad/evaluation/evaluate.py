@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 from mjquad.evaluation.metrics import EvaluationSummary, RunResult, run_results, summarize
@@ -9,6 +10,27 @@ from mjquad.evaluation.pilots import Pilot, evaluation_config, load_pilot
 from mjquad.evaluation.rollout import FlightLog, fly
 from mjquad.task.config import TaskConfig
 from mjquad.track import load_track
+
+
+class OtherTrackWarning(UserWarning):
+    """A policy is flown on a track other than the one(s) it was trained on."""
+
+
+def trained_tracks(pilot) -> list[str]:
+    """The track names a policy's metadata records ("track" of a population run, "tracks" of a
+    single run); empty for baselines and policies that record none."""
+    metadata = getattr(getattr(pilot, "policy", None), "metadata", None) or {}
+    if metadata.get("track"):
+        return [str(metadata["track"])]
+    return [str(name) for name in metadata.get("tracks") or []]
+
+
+def warn_if_trained_elsewhere(pilot, track_name: str) -> None:
+    """One-line warning when the pilot's recorded training tracks do not include `track_name`."""
+    tracks = trained_tracks(pilot)
+    if tracks and track_name not in tracks:
+        warnings.warn(f"{pilot.policy.source}: field 'metadata.track' = {', '.join(tracks)}: the policy was "
+                      f"trained on another track than {track_name}", OtherTrackWarning, stacklevel=3)
 
 
 @dataclass
@@ -35,6 +57,7 @@ def evaluate(pilot: Pilot | str, track: str, runs: int = 30, seed: int = 0,
     pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
     task_config = evaluation_config(pilot, config)
     parsed = load_track(track)
+    warn_if_trained_elsewhere(pilot, parsed.name)
     env = MjQuadVectorEnv([str(track)], runs, task_config, nthread=nthread)
     try:
         log = fly(env, pilot, parsed, seed=seed)

@@ -25,17 +25,28 @@ from mjquad.evaluation.metrics import RunResult, run_results, summarize
 from mjquad.evaluation.pilots import Pilot, PolicyPilot, evaluation_config, load_pilot
 from mjquad.evaluation.report import write_csv
 from mjquad.evaluation.rollout import fly
+from mjquad.quad.params import load_platform
 from mjquad.scene.random_forest import ForestDistribution, sample_forest_variants
 from mjquad.task.config import TaskConfig, default_task_config
+from mjquad.task import mixed_random
 from mjquad.task.forest_random import HELD_OUT_FIRST_SEED, variants_world
+
+# Procedural families a pilot can be flown in (mjquad generalize --family): their scene name
+# (the label of the evaluation set). Both keep seeds from HELD_OUT_FIRST_SEED on out of training.
+FAMILIES = {"ForestRandom": "forest_random", "MixedRandom": "mixed_random"}
+assert mixed_random.HELD_OUT_FIRST_SEED == HELD_OUT_FIRST_SEED
 
 
 def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: int = 1,
                             first_seed: int = HELD_OUT_FIRST_SEED, seed: int = 0,
                             config: TaskConfig | None = None,
                             distribution: ForestDistribution = ForestDistribution(),
-                            nthread: int = 0, processes: int | None = None) -> Evaluation:
+                            nthread: int = 0, processes: int | None = None,
+                            family: str = "ForestRandom") -> Evaluation:
     """`runs` episodes on each of the forests of seeds first_seed .. + num_forests - 1.
+
+    family: "ForestRandom" (the forests of `distribution`) or "MixedRandom" (the mixed worlds
+    of mjquad.scene.random_mixed, drawn for the shipped platform; `distribution` is then unused).
 
     Run r of forest f is seeded seed + f * runs + r (its drag draw); the RunResults'
     waypoint_count is that forest's. Deterministic for the seeds. A policy flies all forests
@@ -45,31 +56,44 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
     """
     if num_forests < 1 or runs < 1:
         raise ValueError(f"num_forests and runs must be >= 1, got {num_forests} and {runs}")
+    if family not in FAMILIES:
+        raise ValueError(f"unknown procedural family '{family}'; families: {list(FAMILIES)}")
     pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
     seeds = range(int(first_seed), int(first_seed) + int(num_forests))
-    variants = sample_forest_variants(seeds, distribution, processes)
     task_config = evaluation_config(pilot, config)
+    if family == "MixedRandom":
+        platform = load_platform()  # the evaluation flies the shipped drone, as in the forests
+        variants = mixed_random.sample_mixed_variants(seeds, processes=processes,
+                                                      collision_radius_m=platform.collision_radius_m)
+
+        def build(chosen):
+            return mixed_random.variants_world(chosen, task_config, platform)
+    else:
+        variants = sample_forest_variants(seeds, distribution, processes)
+
+        def build(chosen):
+            return variants_world(chosen, task_config, distribution=distribution)
     if isinstance(pilot, PolicyPilot):
-        results, log = _fly_forests(pilot, variants, runs, seed, task_config, distribution,
-                                    nthread)
+        results, log = _fly_forests(pilot, variants, runs, seed, build, nthread)
     else:
         results = []
         for index, variant in enumerate(variants):
-            flown, log = _fly_forests(pilot, [variant], runs, seed + index * runs, task_config,
-                                      distribution, nthread)
+            flown, log = _fly_forests(pilot, [variant], runs, seed + index * runs, build,
+                                      nthread)
             results += [dataclasses.replace(result, run=index * runs + result.run)
                         for result in flown]
-    name = f"forest_random[{first_seed}:{first_seed + num_forests}]"
+    name = f"{FAMILIES[family]}[{first_seed}:{first_seed + num_forests}]"
     summary = summarize(results, name, pilot.name, seed)
     mean_count = float(np.mean([result.waypoint_count for result in results]))
     return Evaluation(dataclasses.replace(summary, waypoint_count=mean_count), results, log)
 
 
-def _fly_forests(pilot, variants, runs, seed, task_config, distribution, nthread):
-    """Fly `runs` episodes on each variant in one vector env; (RunResults, FlightLog)."""
+def _fly_forests(pilot, variants, runs, seed, build, nthread):
+    """Fly `runs` episodes on each variant in one vector env (world: build(variants));
+    (RunResults, FlightLog)."""
     from mjquad.backends.mujoco_cpu import MjQuadVectorEnv
 
-    world = variants_world(variants, task_config, distribution=distribution)
+    world = build(variants)
     forest_of_env = np.repeat(np.arange(len(variants)), runs)
     env = MjQuadVectorEnv((), len(forest_of_env), nthread=nthread, world=world)
     try:
@@ -126,15 +150,18 @@ def trained_speed_limit(pilot: Pilot) -> float | None:
 
 def generalization_table(pilots, num_forests: int = 100, forest_runs: int = 1, tracks=(),
                          track_runs: int = 10, seed: int = 0, nthread: int = 0,
-                         processes: int | None = None) -> list[GeneralizationRow]:
-    """Rows for every pilot (spec or Pilot): the unseen forests first, then each track."""
+                         processes: int | None = None,
+                         family: str = "ForestRandom") -> list[GeneralizationRow]:
+    """Rows for every pilot (spec or Pilot): the unseen variants of `family` (FAMILIES) first
+    (none when num_forests is 0, e.g. to fly only the user's own tracks), then each track."""
     rows = []
     for spec in pilots:
         pilot = load_pilot(spec) if isinstance(spec, str) else spec
         limit = trained_speed_limit(pilot)
-        unseen = evaluate_unseen_forests(pilot, num_forests, forest_runs, seed=seed,
-                                         nthread=nthread, processes=processes)
-        rows.append(_row(pilot.name, limit, unseen.summary.track, unseen.runs))
+        if num_forests > 0:
+            unseen = evaluate_unseen_forests(pilot, num_forests, forest_runs, seed=seed,
+                                             nthread=nthread, processes=processes, family=family)
+            rows.append(_row(pilot.name, limit, unseen.summary.track, unseen.runs))
         for track in tracks:
             flown = evaluate(pilot, track, runs=track_runs, seed=seed, nthread=nthread)
             rows.append(_row(pilot.name, limit, str(track), flown.runs))

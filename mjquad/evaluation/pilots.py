@@ -38,8 +38,9 @@ def observation_variant_of(policy: Policy) -> str:
     stored = policy.env_config.get("observation")
     if stored is not None:
         return ObservationVariant(stored).value
+    # A file without it predates depth_heading (files record their variant), so 34 is depth.
     matches = [variant.value for variant, size in OBSERVATION_SIZES.items()
-               if size == policy.obs_size]
+               if size == policy.obs_size and variant != ObservationVariant.DEPTH_HEADING]
     if len(matches) != 1:
         raise PilotError(f"{policy.source}: field 'env_config': no 'observation' and the input "
                          f"size {policy.obs_size} matches no observation variant "
@@ -83,7 +84,7 @@ def policy_task_settings(policy: Policy) -> dict:
             "depth_max_range_m", "depth_fov_deg", "depth_pitch_deg", "visible_point_step_m",
             "visible_point_max_ahead_m", "visible_point_los_step_m",
             "visible_line_clearance_m", "v_min_mps", "path_search_behind_m",
-            "path_search_ahead_m"}
+            "path_search_ahead_m", "over_speed"}
     stored = policy.env_config
     settings = {name: stored[name] for name in keep if name in stored}
     if "speed_limit_schedule" in stored:

@@ -116,3 +116,64 @@ def comparison_figure(comparison, output_path) -> Path:
     figure.savefig(output_path, dpi=90)
     plt.close(figure)
     return output_path
+
+
+def speed_terms_figure(rows, output_path) -> Path:
+    """Reward per second of clear straight flight against speed, one panel per (over-speed
+    shape, v_max) of `rows` (mjquad.evaluation.speed_study.reward_per_second rows)."""
+    from mjquad.task.reward import REWARD_TERMS
+
+    groups = sorted({(row["over_speed"], row["v_max_mps"]) for row in rows}, key=str)
+    figure, axes = plt.subplots(1, len(groups), figsize=(5 * len(groups), 4), squeeze=False)
+    for axis, (shape, v_max) in zip(axes[0], groups):
+        chosen = [row for row in rows if (row["over_speed"], row["v_max_mps"]) == (shape, v_max)]
+        speeds = [row["speed_mps"] for row in chosen]
+        for name in REWARD_TERMS:
+            values = [row[f"{name}/s"] for row in chosen]
+            if any(abs(value) > 1e-6 for value in values):
+                axis.plot(speeds, values, marker="o", label=name)
+        axis.plot(speeds, [row["total/s"] for row in chosen], "k--", marker="s", label="total")
+        axis.axvline(v_max, color="grey", lw=0.8)
+        axis.set_title(f"{shape}, v_max = {v_max:g} m/s")
+        axis.set_xlabel("speed [m/s]")
+        axis.set_ylabel("reward per second")
+        axis.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    figure.tight_layout()
+    output_path = Path(output_path)
+    output_path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(output_path, dpi=110)
+    plt.close(figure)
+    return output_path
+
+
+def robustness_figure(rows, output_path) -> Path:
+    """Success rate, mean speed and min clearance against the perturbation, one panel per axis
+    of `rows` (mjquad.evaluation.robustness.robustness_rows)."""
+    axes_names = list(dict.fromkeys(row["axis"] for row in rows))
+    figure, panels = plt.subplots(1, len(axes_names), figsize=(4 * len(axes_names), 3.6),
+                                  squeeze=False)
+    for panel, name in zip(panels[0], axes_names):
+        chosen = [row for row in rows if row["axis"] == name]
+        values = [row["value"] for row in chosen]
+        panel.plot(values, [row["success_rate"] for row in chosen], "k-o", label="success rate")
+        panel.set_ylim(-0.05, 1.05)
+        panel.set_xlabel(f"{name} [{chosen[0]['unit']}]")
+        panel.set_ylabel("success rate")
+        panel.grid(alpha=0.3)
+        other = panel.twinx()
+        other.plot(values, [row["mean_speed_mps"] for row in chosen], "C0-s",
+                   label="mean speed [m/s]")
+        other.plot(values, [row["min_clearance_m"] * 10.0 for row in chosen], "C1-^",
+                   label="min clearance [dm]")
+        other.set_ylabel("m/s, dm")
+        if panel is panels[0][0]:
+            handles = panel.get_lines() + other.get_lines()
+            panel.legend(handles, [line.get_label() for line in handles], fontsize=8,
+                         loc="lower left")
+    figure.tight_layout()
+    output_path = Path(output_path)
+    output_path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(output_path, dpi=100)
+    plt.close(figure)
+    return output_path

@@ -1,6 +1,8 @@
 """`mjquad hover`: a hover rollout at the analytic thrust through the compiled plugin, with figures
 and an optional plot."""
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -11,6 +13,8 @@ from mjquad.quad.params import load_platform
 def hover_rollout(seconds: float, platform_path=None):
     """Hover at f_T = m g from rest for `seconds`; return (time_s (n,), position_m (n, 3),
     rotor_thrust_n (n, 4), platform)."""
+    if not (math.isfinite(seconds) and seconds > 0.0):
+        raise ValueError(f"--seconds = {seconds!r}: must be a finite number of seconds > 0")
     platform = load_platform(platform_path)
     model = build_model(platform=platform)
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR

@@ -120,17 +120,35 @@ def drag_force_world(quat, velocity_world_m_s, drag_coeff_n_s_per_m, xp=np):
     return xp.einsum("...ij,...j->...i", rotation, -drag_coeff_n_s_per_m * velocity_body)
 
 
-def ctbr_substep(command, omega_rad_s, rotor_speed_rad_s, platform: Platform, dt_s: float, xp=np):
+def ctbr_substep(command, omega_rad_s, rotor_speed_rad_s, platform: Platform, dt_s: float, xp=np,
+                 dynamics=None):
     """One physics substep of controller and rotors, from the state at the substep start.
 
     command (..., 4): CTBR [f_T N, omega rad/s] (clipped here); omega_rad_s (..., 3): body rates;
     rotor_speed_rad_s (..., 4). Returns (wrench (..., 4) [f_T N, tau N m] to hold constant during
     the step, rotor speeds (..., 4) at the substep end).
+    dynamics (..., 7): the episode's true dynamics [s_m, s_J, s_f, s_k, wind (3)]
+    (mjquad.task.dynamics_randomization); None: the nominal platform. The controller keeps the
+    nominal parameters; the rotors have c_f s_f and k_mot s_k, and the wrench is scaled to make
+    the model's nominal body fly as one of mass m s_m and inertia J s_J (as ctbr_plugin.c does).
     """
     command = clip_command(command, platform, xp)
     torque = rate_loop_torque(command[..., 1:4], omega_rad_s, platform, xp)
     thrust_cmd = allocate(command[..., 0], torque, platform, xp)
     speed_cmd = rotor_speed_command(thrust_cmd, platform, xp)
-    rotor_speed_next = motor_lag(rotor_speed_rad_s, speed_cmd, dt_s, platform, xp)
-    wrench = mix_wrench(rotor_thrust(rotor_speed_next, platform, xp), platform, xp)
+    if dynamics is None:
+        rotor_speed_next = motor_lag(rotor_speed_rad_s, speed_cmd, dt_s, platform, xp)
+        wrench = mix_wrench(rotor_thrust(rotor_speed_next, platform, xp), platform, xp)
+        return wrench, rotor_speed_next
+    decay = xp.exp(-dt_s / (platform.motor_time_constant_s * dynamics[..., 3:4]))
+    rotor_speed_next = speed_cmd + (rotor_speed_rad_s - speed_cmd) * decay
+    thrust = rotor_thrust(rotor_speed_next, platform, xp) * dynamics[..., 2:3]
+    wrench = mix_wrench(thrust, platform, xp) / xp.concatenate(
+        [dynamics[..., 0:1], dynamics[..., 1:2], dynamics[..., 1:2], dynamics[..., 1:2]], axis=-1)
     return wrench, rotor_speed_next
+
+
+def plant_force_world(drag_force_n, dynamics, xp=np):
+    """Drag (..., 3) plus the wind of `dynamics` (..., 7), divided by its mass scale: the world
+    force (N) that makes the nominal body fly as one of mass m s_m (as ctbr_plugin.c does)."""
+    return (drag_force_n + dynamics[..., 4:7]) / dynamics[..., 0:1]

@@ -22,8 +22,13 @@
 // rotor speeds to plugin_state and releases the latch. An evaluation at the latched time itself
 // (mj_forward followed by mj_step) recomputes, so that sequence gives the same result as mj_step.
 //
-// plugin_state (7 numbers): rotor speeds Omega_1..4 (rad/s), then drag coefficients c_Dx, c_Dy,
-// c_Dz (N s/m). Drag lives in the state so that each simulation of a batch can randomize it.
+// plugin_state (14 numbers): rotor speeds Omega_1..4 (rad/s), drag coefficients c_Dx, c_Dy, c_Dz
+// (N s/m), then the episode's true dynamics (mjquad.task.dynamics_randomization): mass scale s_m,
+// inertia scale s_J, thrust coefficient scale s_f, motor time constant scale s_k and a world-frame
+// force (3, N). Drag and dynamics live in the state so that each simulation of a batch can
+// randomize them. The controller keeps the nominal parameters; the plant has c_f s_f and
+// k_mot s_k, and the model's mass m and inertia J stand for m s_m and J s_J: forces are divided
+// by s_m, torques by s_J (exact for a scalar s_J, as w x (s_J J w) = s_J (w x J w)).
 
 #include <math.h>
 #include <stdio.h>
@@ -34,8 +39,9 @@
 #include <mujoco/mjplugin.h>
 
 #define CTBR_NROTOR 4
-#define CTBR_NSTATE 7
+#define CTBR_NSTATE 14
 #define CTBR_STATE_DRAG 4
+#define CTBR_STATE_DYNAMICS 7
 
 // Sign patterns of rotor i in the torque mixing of thesis eq. (3.9).
 static const double kRollSign[CTBR_NROTOR] = {1.0, -1.0, -1.0, 1.0};
@@ -251,17 +257,21 @@ static void compute_step(const mjModel* m, mjData* d, CtbrData* data, const mjtN
   allocate(p, thrust_cmd, tau, thrust_cmd_rotor);
 
   // exact motor lag over one step, then the thrust map
-  double decay = exp(-m->opt.timestep / p->motor_tau_s);
+  const mjtNum* dyn = state + CTBR_STATE_DYNAMICS;
+  double mass_scale = dyn[0], inertia_scale = dyn[1], thrust_scale = dyn[2];
+  double decay = exp(-m->opt.timestep / (p->motor_tau_s * dyn[3]));
   for (int i = 0; i < CTBR_NROTOR; i++) {
     double speed_cmd = sqrt(thrust_cmd_rotor[i] / p->thrust_coeff);
     double speed = speed_cmd + (state[i] - speed_cmd) * decay;
     data->rotor_speed_next[i] = speed;
-    thrust[i] = clamp(p->thrust_coeff * speed * speed, p->thrust_min_n, p->thrust_max_n);
+    thrust[i] = clamp(p->thrust_coeff * speed * speed, p->thrust_min_n, p->thrust_max_n) *
+                thrust_scale;
   }
-  data->wrench[0] = thrust[0] + thrust[1] + thrust[2] + thrust[3];
-  data->wrench[1] = p->lever_m * (thrust[0] - thrust[1] - thrust[2] + thrust[3]);
-  data->wrench[2] = p->lever_m * (-thrust[0] - thrust[1] + thrust[2] + thrust[3]);
-  data->wrench[3] = p->yaw_coeff_m * (thrust[0] - thrust[1] + thrust[2] - thrust[3]);
+  data->wrench[0] = (thrust[0] + thrust[1] + thrust[2] + thrust[3]) / mass_scale;
+  data->wrench[1] = p->lever_m * (thrust[0] - thrust[1] - thrust[2] + thrust[3]) / inertia_scale;
+  data->wrench[2] = p->lever_m * (-thrust[0] - thrust[1] + thrust[2] + thrust[3]) / inertia_scale;
+  data->wrench[3] = p->yaw_coeff_m * (thrust[0] - thrust[1] + thrust[2] - thrust[3]) /
+                    inertia_scale;
 
   // linear drag in the body frame, rotated to the world: f = -R diag(c_D) R^T v
   mjtNum quat[4], rot[9], vel_body[3], drag_body[3];
@@ -271,6 +281,9 @@ static void compute_step(const mjModel* m, mjData* d, CtbrData* data, const mjtN
   mju_mulMatTVec3(vel_body, rot, d->qvel + p->dofadr);
   for (int k = 0; k < 3; k++) drag_body[k] = -state[CTBR_STATE_DRAG + k] * vel_body[k];
   mju_mulMatVec3(data->drag_world_n, rot, drag_body);
+  for (int k = 0; k < 3; k++) {
+    data->drag_world_n[k] = (data->drag_world_n[k] + dyn[4 + k]) / mass_scale;
+  }
 }
 
 // Latch the wrench at the first evaluation of a step; reuse it at the later RK4 stages.
@@ -305,6 +318,7 @@ static int ctbr_nstate(const mjModel* m, int instance) {
 static void set_initial_state(const CtbrParams* p, mjtNum* state) {
   for (int i = 0; i < CTBR_NROTOR; i++) state[i] = p->rotor_speed_init;
   for (int k = 0; k < 3; k++) state[CTBR_STATE_DRAG + k] = p->drag_nominal[k];
+  for (int k = 0; k < 7; k++) state[CTBR_STATE_DYNAMICS + k] = k < 4 ? 1.0 : 0.0;
 }
 
 static int ctbr_init(const mjModel* m, mjData* d, int instance) {

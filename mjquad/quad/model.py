@@ -33,10 +33,12 @@ ACTUATOR_NAMES = tuple(PREFIX + name for name in ("thrust", "rate_x", "rate_y", 
 ROTOR_SITE_NAMES = tuple(f"{PREFIX}rotor{i}" for i in range(1, 5))
 
 DEFAULT_TIMESTEP_S = 0.002
-# plugin_state layout of the CTBR instance: 4 rotor speeds (rad/s), 3 drag coefficients (N s/m).
-PLUGIN_STATE_SIZE = 7
+# plugin_state layout of the CTBR instance: 4 rotor speeds (rad/s), 3 drag coefficients (N s/m),
+# 7 numbers of the episode's true dynamics (mjquad.task.dynamics_randomization.DYNAMICS_SIZE).
+PLUGIN_STATE_SIZE = 14
 ROTOR_SPEED_SLICE = slice(0, 4)
 DRAG_COEFF_SLICE = slice(4, 7)
+DYNAMICS_SLICE = slice(7, 14)
 BACKENDS = ("cpu", "mjx")
 
 _EMPTY_SCENE_XML = """
@@ -218,7 +220,8 @@ class QuadIndex:
 
     qpos[qpos_slice] = position (3,) then quaternion (w, x, y, z) (4,); qvel[qvel_slice] = world
     linear velocity (3,) then body-frame angular velocity (3,). actuator_ids: thrust, rate/torque
-    x, y, z. plugin_state_slice: rotor speeds (4,) and drag coefficients (3,) (CPU model only).
+    x, y, z. plugin_state_slice: rotor speeds (4,), drag coefficients (3,) and the true dynamics (7,)
+    (CPU model only).
     """
 
     body_id: int
@@ -242,7 +245,15 @@ class QuadIndex:
         """plugin_state slice of the drag coefficients (N s/m), or None without plugin."""
         if self.plugin_state_slice is None:
             return None
-        return slice(self.plugin_state_slice.start + 4, self.plugin_state_slice.stop)
+        return slice(self.plugin_state_slice.start + 4, self.plugin_state_slice.start + 7)
+
+    @property
+    def dynamics_slice(self) -> slice | None:
+        """plugin_state slice of the true dynamics (7,) (mjquad.task.dynamics_randomization), or
+        None without plugin."""
+        if self.plugin_state_slice is None:
+            return None
+        return slice(self.plugin_state_slice.start + 7, self.plugin_state_slice.stop)
 
 
 def quad_index(model: mujoco.MjModel) -> QuadIndex:

@@ -15,6 +15,8 @@ from mjquad.scene.obstacle_course import ObstacleCourseParams, generate_obstacle
 from mjquad.scene.office import OfficeParams, generate_office
 from mjquad.scene.racing import RacingParams, generate_racing
 from mjquad.scene.random_forest import ForestDistribution, patch_scene
+from mjquad.scene.random_mixed import MixedDistribution
+from mjquad.scene.random_mixed import patch_scene as mixed_patch_scene
 
 # family name -> (parameter dataclass, generator)
 FAMILIES = {
@@ -23,6 +25,7 @@ FAMILIES = {
     "racing": (RacingParams, generate_racing),
     "obstacle_course": (ObstacleCourseParams, generate_obstacle_course),
     "forest_random": (ForestDistribution, patch_scene),
+    "mixed_random": (MixedDistribution, mixed_patch_scene),
 }
 
 # Shipped instance name -> (family, parameters).
@@ -32,6 +35,7 @@ SHIPPED = {
     "racing": ("racing", RacingParams(seed=2)),
     "obstacle_course": ("obstacle_course", ObstacleCourseParams(seed=4)),
     "forest_random": ("forest_random", ForestDistribution()),
+    "mixed_random": ("mixed_random", MixedDistribution()),
 }
 
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
-import zipfile
+import warnings
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing import get_context
@@ -32,6 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from mjquad.fileio import UnreadableCacheWarning, UnreadableFileError, atomic_write, read_npz
 from mjquad.scene.forest import ForestParams, place_trunks
 from mjquad.scene.mjcf import SceneDescription, ground_plane, vertical_capsule
 from mjquad.sdf.analytic import Primitives
@@ -101,8 +102,9 @@ def _uniform(rng, bounds) -> float:
     return float(rng.uniform(bounds[0], bounds[1]))
 
 
-def _draw_track_points(rng, distribution: ForestDistribution):
-    """Start (3,), waypoints (K, 3): evenly spread along x with jitter, random y and z."""
+def draw_track_points(rng, distribution):
+    """Start (3,), waypoints (K, 3): evenly spread along x with jitter, random y and z, on the
+    distribution's patch (any distribution with the ForestDistribution's patch and track fields)."""
     d = distribution
     count = int(rng.integers(d.waypoint_count_range[0], d.waypoint_count_range[1] + 1))
     x_start = -d.length_m / 2 + d.end_margin_m
@@ -165,7 +167,7 @@ def _attempt(seed: int, attempt: int, distribution: ForestDistribution) -> Fores
                           trunk_height_m=d.trunk_height_m, flight_ceiling_m=d.flight_ceiling_m,
                           seed=int(rng.integers(2**31)))
     centres, radii = place_trunks(params)
-    start, waypoints = _draw_track_points(rng, d)
+    start, waypoints = draw_track_points(rng, d)
     centres, radii = _clear_points(centres, radii, np.vstack([start, waypoints]),
                                    d.waypoint_clearance_m)
     previous = np.vstack([start, waypoints[:-1]])
@@ -212,42 +214,80 @@ def cache_dir(distribution: ForestDistribution = ForestDistribution()) -> Path:
 
 
 def _save_variant(path: Path, variant: ForestVariant) -> None:
-    """Write atomically (a temporary file renamed), so a killed writer leaves no half file."""
+    """Write atomically (mjquad.fileio), so a killed writer leaves no half file."""
     track = variant.track
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_suffix(f".{os.getpid()}.tmp.npz")
-    np.savez(temporary, trunk_xy_m=variant.trunk_xy_m, trunk_radius_m=variant.trunk_radius_m,
-             density_per_m2=variant.density_per_m2, min_gap_m=variant.min_gap_m,
-             start=track.start_position, yaw=track.start_yaw_rad,
-             waypoints=track.waypoint_positions, directions=track.waypoint_directions,
-             tolerances=track.waypoint_tolerances_m, path=track.guiding_path,
-             description=track.description)
-    os.replace(temporary, path)
+    with atomic_write(path, "wb") as stream:
+        np.savez(stream, trunk_xy_m=variant.trunk_xy_m, trunk_radius_m=variant.trunk_radius_m,
+                 density_per_m2=variant.density_per_m2, min_gap_m=variant.min_gap_m,
+                 start=track.start_position, yaw=track.start_yaw_rad,
+                 waypoints=track.waypoint_positions, directions=track.waypoint_directions,
+                 tolerances=track.waypoint_tolerances_m, path=track.guiding_path,
+                 description=track.description)
+
+
+# The shape of every numeric field of a cache file; "n" trunks, "k" waypoints, "p" path points.
+_CACHE_SHAPES = {"trunk_xy_m": ("n", 2), "trunk_radius_m": ("n",), "density_per_m2": (),
+                 "min_gap_m": (), "start": (3,), "yaw": (), "waypoints": ("k", 3),
+                 "directions": ("k", 3), "tolerances": ("k",), "path": ("p", 3)}
+
+
+def _check_cache_fields(path: Path, stored: dict) -> None:
+    """UnreadableFileError naming the field unless every field has its shape and finite values."""
+    sizes = {}
+    for name, shape in _CACHE_SHAPES.items():
+        if name not in stored:
+            raise UnreadableFileError(f"{path}: field '{name}' is missing")
+        value = stored[name]
+        ok = value.ndim == len(shape) and np.issubdtype(value.dtype, np.number)
+        for axis, size in enumerate(shape if ok else ()):
+            if isinstance(size, str):
+                ok = ok and sizes.setdefault(size, value.shape[axis]) == value.shape[axis]
+            else:
+                ok = ok and value.shape[axis] == size
+        if not ok:
+            raise UnreadableFileError(f"{path}: field '{name}' has shape {value.shape} "
+                                      f"(dtype {value.dtype}), expected {shape}")
+        if not np.all(np.isfinite(value)):
+            raise UnreadableFileError(f"{path}: field '{name}' holds non-finite values")
+    if sizes["k"] == 0 or sizes["p"] < 2:
+        raise UnreadableFileError(f"{path}: field 'waypoints' or 'path' is empty")
+    if "description" not in stored:
+        raise UnreadableFileError(f"{path}: field 'description' is missing")
+
+
+def cached_track(stored: dict, scene_name: str, seed: int) -> Track:
+    """The track of a procedural variant from its cache file's arrays (start, yaw, waypoints,
+    directions, tolerances, path, description), named <scene_name>_<seed>."""
+    return Track(
+        name=f"{scene_name}_{seed}", file=Path(f"<{scene_name} seed {seed}>"),
+        scene=scene_name, start_position=stored["start"], start_yaw_rad=float(stored["yaw"]),
+        start_velocity=np.zeros(3), waypoint_positions=stored["waypoints"],
+        waypoint_directions=stored["directions"], waypoint_tolerances_m=stored["tolerances"],
+        guiding_path=stored["path"], train=True, eval=True,
+        description=str(stored["description"]))
 
 
 def _load_variant(path: Path, seed: int) -> ForestVariant:
-    with np.load(path) as stored:
-        track = Track(
-            name=f"{SCENE_NAME}_{seed}", file=Path(f"<{SCENE_NAME} seed {seed}>"),
-            scene=SCENE_NAME, start_position=stored["start"], start_yaw_rad=float(stored["yaw"]),
-            start_velocity=np.zeros(3), waypoint_positions=stored["waypoints"],
-            waypoint_directions=stored["directions"], waypoint_tolerances_m=stored["tolerances"],
-            guiding_path=stored["path"], train=True, eval=True,
-            description=str(stored["description"]))
-        return ForestVariant(seed, stored["trunk_xy_m"], stored["trunk_radius_m"], track,
-                             float(stored["density_per_m2"]), float(stored["min_gap_m"]))
+    """The variant stored at `path`; UnreadableFileError (naming the file) for any damage."""
+    stored = read_npz(path, "procedural-forest cache file")
+    _check_cache_fields(path, stored)
+    track = cached_track(stored, SCENE_NAME, seed)
+    return ForestVariant(seed, stored["trunk_xy_m"], stored["trunk_radius_m"], track,
+                         float(stored["density_per_m2"]), float(stored["min_gap_m"]))
 
 
 def cached_forest_variant(seed: int,
                           distribution: ForestDistribution = ForestDistribution()) -> ForestVariant:
     """sample_forest_variant through the cache (cache_dir): drawn once per seed and machine. An
-    unreadable cache file is drawn again; an unwritable cache folder only costs the caching."""
+    unreadable or inconsistent cache file is drawn again (with a one-line warning naming it); an
+    unwritable cache folder only costs the caching."""
     path = cache_dir(distribution) / f"{int(seed)}.npz"
     if path.is_file():
         try:
             return _load_variant(path, int(seed))
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
-            pass  # a damaged or foreign file: draw the variant again and replace it
+        except (OSError, UnreadableFileError) as error:
+            warnings.warn(f"{error}; drawing the variant again", UnreadableCacheWarning,
+                          stacklevel=2)
     variant = sample_forest_variant(seed, distribution)
     try:
         _save_variant(path, variant)

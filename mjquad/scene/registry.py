@@ -1,6 +1,7 @@
 """Shipped and user scenes: find an MJCF world, read its flight volume, load or bake its SDF.
 
-A scene is an MJCF file (see mjquad.scene.mjcf for the conventions) with its baked SDF beside it
+Scenes are found by name in the user's data folders and the shipped models/scenes/ (search order
+in mjquad.paths). A scene is an MJCF file (see mjquad.scene.mjcf for the conventions) with its baked SDF beside it
 as `<stem>.sdf.npz`. The SDF's source hash covers the MJCF text, the mesh data it compiles to and
 the bake parameters, so editing the scene rebuilds the SDF on the next load. When the scene's
 folder is not writable the fresh bake is cached in ~/.cache/mjquad/sdf/ instead.
@@ -16,7 +17,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mjquad.paths import models_dir
+from mjquad.paths import find_named_files, models_dir, scene_dirs
 from mjquad.scene.mjcf import FLIGHT_BOUNDS_KEY, SDF_RESOLUTION_KEY
 from mjquad.sdf.analytic import analytic_sdf_from_model, static_geom_ids
 from mjquad.sdf.bake import BAKE_ALGORITHM_VERSION, BakeParams, bake, load_or_bake
@@ -51,26 +52,39 @@ class Scene:
 
 
 def scenes_dir() -> Path:
+    """The shipped scenes' folder (models/scenes/)."""
     return models_dir() / "scenes"
 
 
+def scene_files() -> dict[str, Path]:
+    """name -> MJCF file of every scene found by name (user folders first, then shipped)."""
+    return find_named_files(scene_dirs(), ".xml")
+
+
+def shipped_scene_names() -> set[str]:
+    """Names of the scenes that ship with the package (models/scenes/), the user's left out."""
+    return set(find_named_files([scenes_dir()], ".xml"))
+
+
 def list_scenes() -> list[str]:
-    """Names of the shipped scenes (models/scenes/*.xml)."""
-    return sorted(path.stem for path in scenes_dir().glob("*.xml"))
+    """Names of the scenes found by name: the user's and the shipped ones, sorted."""
+    return list(scene_files())
 
 
 def resolve_scene_path(name_or_path) -> Path:
-    """MJCF path of a shipped scene name or of an existing .xml path."""
+    """MJCF path of a scene name (see list_scenes) or of an existing .xml path."""
     text = str(name_or_path)
     path = Path(text).expanduser()
     if text.endswith(".xml") or path.is_file():
         if not path.is_file():
             raise SceneError(f"scene file {path} does not exist")
         return path.resolve()
-    shipped = scenes_dir() / f"{text}.xml"
-    if shipped.is_file():
-        return shipped
-    raise SceneError(f"unknown scene '{text}'; available scenes: {', '.join(list_scenes())}")
+    found = scene_files().get(text)
+    if found is not None:
+        return found
+    folders = ", ".join(str(folder) for folder in scene_dirs())
+    raise SceneError(f"unknown scene '{text}'; available scenes: {', '.join(list_scenes())} "
+                     f"(searched {folders})")
 
 
 def read_custom_numeric(model: mujoco.MjModel, key: str, size: int, xml_path: Path):
@@ -158,8 +172,6 @@ def bake_scene_sdf(xml_path, resolution_m=None, max_memory_mb=None, force=False,
     lo, hi = flight_bounds(model, xml_path)
     expected_hash = scene_source_hash(xml_path, model, params)
     path = sdf_path_for(xml_path, expected_hash)
-    if force and path.is_file():
-        path.unlink()
 
     def run_bake() -> SDFGrid:
         primitives = analytic_sdf_from_model(model, where=str(xml_path), skip_meshes=True)
@@ -167,11 +179,11 @@ def bake_scene_sdf(xml_path, resolution_m=None, max_memory_mb=None, force=False,
                     meshes=static_mesh_objects(model), where=str(xml_path))
 
     return load_or_bake(path, expected_hash, run_bake, store_dtype=SDF_STORE_DTYPE,
-                        verbose=verbose)
+                        verbose=verbose, force=force)
 
 
 def load_scene(name_or_path, resolution_m=None, verbose=False) -> Scene:
-    """A shipped scene by name (see list_scenes()) or any scene MJCF by path, with its SDF."""
+    """A scene by name (see list_scenes()) or any scene MJCF by path, with its SDF."""
     xml_path = resolve_scene_path(name_or_path)
     model = mujoco.MjModel.from_xml_path(str(xml_path))
     lo, hi = flight_bounds(model, xml_path)

@@ -1,7 +1,8 @@
 """Offscreen overview image of a scene, optionally with a track's waypoints and guiding path.
 
 Uses mujoco.Renderer (set MUJOCO_GL=egl for headless machines; it works on CPU through llvmpipe).
-Ceilings and roofs (geom group 3) are hidden so the camera sees inside.
+Ceilings and roofs (geom group 3) are hidden so the camera sees inside; a cutaway height also
+removes every triangle and geom above it, for worlds whose roof is part of one mesh.
 """
 
 from __future__ import annotations
@@ -69,18 +70,57 @@ def _quat_z_to(direction) -> np.ndarray:
     return quat
 
 
+def cut_away(model: mujoco.MjModel, data: mujoco.MjData, height_m: float) -> int:
+    """Remove from the model's drawing everything entirely above height_m (world z, m).
+
+    Mesh geoms lose the triangles whose three corners lie above it (their faces are reordered
+    in place, kept ones first); other geoms whose bounding sphere lies above it, and meshes left
+    without triangles, move to the hidden group. Edits the model (draw it, do not simulate it)
+    after mj_forward(model, data); returns the number of triangles removed.
+    """
+    removed = 0
+    for geom in range(model.ngeom):
+        centre_z = float(data.geom_xpos[geom, 2])
+        if model.geom_type[geom] != mujoco.mjtGeom.mjGEOM_MESH:
+            if centre_z - float(model.geom_rbound[geom]) > height_m:
+                model.geom_group[geom] = CEILING_GROUP
+            continue
+        mesh = model.geom_dataid[geom]
+        v0, f0, nf = model.mesh_vertadr[mesh], model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
+        faces = model.mesh_face[f0:f0 + nf]  # (nf, 3) vertex indices of this mesh
+        rotation = data.geom_xmat[geom].reshape(3, 3)
+        corner_z = (model.mesh_vert[v0 + faces] @ rotation[2]) + centre_z  # (nf, 3)
+        keep = ~np.all(corner_z > height_m, axis=1)
+        if keep.all():
+            continue
+        removed += int((~keep).sum())
+        if not keep.any():
+            model.geom_group[geom] = CEILING_GROUP
+            continue
+        order = np.concatenate([np.flatnonzero(keep), np.flatnonzero(~keep)])
+        for field in (model.mesh_face, model.mesh_facenormal, model.mesh_facetexcoord):
+            if len(field) >= f0 + nf:
+                field[f0:f0 + nf] = field[f0:f0 + nf][order]
+        model.mesh_facenum[mesh] = int(keep.sum())
+    return removed
+
+
 def render_overview(xml_path, output_path, track=None, width=1280, height=960,
-                    camera: mujoco.MjvCamera | None = None, flight_bounds=None) -> np.ndarray:
+                    camera: mujoco.MjvCamera | None = None, flight_bounds=None,
+                    cutaway_m: float | None = None) -> np.ndarray:
     """Render the scene at xml_path to an image file (PNG); returns the (H, W, 3) uint8 pixels.
 
     track: optional mjquad.track.Track (start_position (3,), waypoint_positions (K, 3),
     waypoint_directions (K, 3), waypoint_tolerances_m (K,), guiding_path (P, 3)).
+    cutaway_m: remove everything above this height (cut_away).
     """
     model = mujoco.MjModel.from_xml_path(str(xml_path))
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, height)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
+    if cutaway_m is not None:
+        cut_away(model, data, cutaway_m)
     if camera is None:
         lo, hi = flight_bounds if flight_bounds is not None else _model_extent(model)
         camera = overview_camera(lo, hi)

@@ -17,12 +17,14 @@ Two sources:
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from mjquad.sdf.analytic import Primitives
+from mjquad.fileio import UnreadableCacheWarning
 from mjquad.sdf.grid import SDFGrid, SDFFileError
 
 BYTES_PER_VOXEL = 4  # float32 in memory
@@ -170,16 +172,20 @@ def bake(lo, hi, params: BakeParams, source_hash: str, primitives: Primitives | 
 
 
 def load_or_bake(path, expected_hash: str, bake_fn, store_dtype=np.float16,
-                 verbose: bool = False) -> tuple[SDFGrid, bool]:
+                 verbose: bool = False, force: bool = False) -> tuple[SDFGrid, bool]:
     """Load the SDF at `path` if its source hash matches, else call bake_fn() and save it.
 
-    Returns (grid, rebaked). When `path` is not writable the fresh grid is returned unsaved.
+    A file that cannot be read (truncated, corrupt, wrong fields) counts as missing: it is baked
+    again, with a one-line warning naming it. force: bake even when the file is current (the old
+    file stays in place until the new one is complete). Returns (grid, rebaked). When `path` is
+    not writable the fresh grid is returned unsaved.
     """
     path = Path(path)
-    if path.is_file():
+    if path.is_file() and not force:
         try:
             grid = SDFGrid.load(path)
-        except SDFFileError:
+        except SDFFileError as error:
+            warnings.warn(f"{error}; baking it again", UnreadableCacheWarning, stacklevel=2)
             grid = None
         if grid is not None and grid.source_hash == expected_hash:
             return grid, False

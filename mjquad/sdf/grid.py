@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mjquad.fileio import UnreadableFileError, atomic_write, read_npz
+
 FILE_FORMAT_VERSION = 1
 # Stored values may be float16 to keep shipped files small; the relative rounding error of
 # float16 is 2**-11, so a distance d is stored within |d| * 4.9e-4 (5 mm at 10 m).
@@ -350,14 +352,15 @@ class SDFGrid:
             raise ValueError(f"SDF store dtype must be float16 or float32, got {store_dtype}")
         if store_dtype == np.float16 and np.abs(self.values).max() > np.finfo(np.float16).max:
             raise ValueError("SDF values exceed the float16 range; save with store_dtype=float32")
-        np.savez_compressed(
-            Path(path),
-            values=self.values.astype(store_dtype),
-            origin=self.origin,
-            spacing_m=np.float64(self.spacing_m),
-            source_hash=np.str_(self.source_hash),
-            format_version=np.int64(FILE_FORMAT_VERSION),
-        )
+        with atomic_write(path, "wb") as stream:  # a killed bake leaves the old file or none
+            np.savez_compressed(
+                stream,
+                values=self.values.astype(store_dtype),
+                origin=self.origin,
+                spacing_m=np.float64(self.spacing_m),
+                source_hash=np.str_(self.source_hash),
+                format_version=np.int64(FILE_FORMAT_VERSION),
+            )
 
     @classmethod
     def load(cls, path) -> "SDFGrid":
@@ -366,10 +369,9 @@ class SDFGrid:
         if not path.is_file():
             raise SDFFileError(f"{path}: SDF file does not exist")
         try:
-            with np.load(path, allow_pickle=False) as data:
-                fields = {name: data[name] for name in data.files}
-        except (OSError, ValueError) as error:
-            raise SDFFileError(f"{path}: not a readable .npz SDF file ({error})") from error
+            fields = read_npz(path, ".npz SDF file")
+        except (OSError, UnreadableFileError) as error:
+            raise SDFFileError(str(error)) from None
         for name in ("values", "origin", "spacing_m", "source_hash", "format_version"):
             if name not in fields:
                 raise SDFFileError(f"{path}: field '{name}' is missing")

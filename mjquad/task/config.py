@@ -21,6 +21,8 @@ class ObservationVariant(str, enum.Enum):
     """What the policy observes (see mjquad.task.observation for the layouts)."""
 
     DEPTH = "depth"  # thesis §4.1.5: 34 values, the perception-aware task
+    # `depth` with its vectors in the yaw-aligned (heading) frame: invariant to the world's yaw
+    DEPTH_HEADING = "depth_heading"
     NO_DEPTH = "no_depth"  # the same without the 16 depth values (18 values)
     PRIVILEGED = "privileged"  # minimum-time RL baseline: absolute position, no yaw constraint
 
@@ -44,6 +46,15 @@ class RewardCoefficients:
 # (training progress from which it applies, v_max in m/s). §4.3 fixes 5 m/s for the first half
 # of training and "raised in several steps" after; the later values are ours.
 DEFAULT_SPEED_LIMIT_SCHEDULE = ((0.0, 5.0), (0.5, 7.5), (0.625, 10.0), (0.75, 15.0), (0.875, 20.0))
+# The -v1 task's schedule: the 5 m/s stage is kept for learning the track, but the final limit
+# is reached at 60 % of training instead of 87.5 %, so most of the run is spent at speed.
+FAST_SPEED_LIMIT_SCHEDULE = ((0.0, 5.0), (0.2, 10.0), (0.4, 15.0), (0.6, 20.0))
+
+
+# The TaskConfig fractions of the randomized dynamics (mjquad.task.dynamics_randomization).
+DYNAMICS_FRACTIONS = ("mass_randomization_fraction", "inertia_randomization_fraction",
+                      "thrust_coeff_randomization_fraction",
+                      "motor_time_constant_randomization_fraction")
 
 
 @dataclass(frozen=True)
@@ -67,6 +78,9 @@ class TaskConfig:
     # Cap of the excess speed |v| - v_max in the exponent of the too-fast velocity penalty
     # (eq. 4.10): r_V <= 10^cap. The thesis leaves it unbounded (see mjquad/task/reward.py).
     velocity_penalty_max_excess_mps: float = 1.0
+    # Shape of the reward above v_max (mjquad.task.reward.OVER_SPEED_SHAPES): "exponential" is
+    # eq. 4.3/4.10; "saturating" (the -v1 task) pays progress at the v_max rate and no r_V.
+    over_speed: str = "exponential"
     d_gp_max_m: float = 2.0  # farther than this from the guiding path terminates (thesis: no value)
     # The closest guiding-path point (progress p, d_t and d_gp of eq. 4.2-4.6) is sought between
     # these arclengths behind and ahead of the furthest one reached in the episode. A search over
@@ -106,6 +120,31 @@ class TaskConfig:
     randomize_drag: bool = True  # drag coefficients drawn per episode in the platform's range
     eval_mode: bool = False  # evaluation: eval-enabled tracks, no checkpoint resets, final v_max
 
+    # --- sensor and dynamics randomization (toward a real drone; mjquad.task.sensors) ---
+    # Defaults are none: the thesis's exact task, so the -v0 IDs are unchanged. The models act on
+    # the observation only; reward and termination keep reading the true state and depth.
+    # Std of Gaussian depth noise as a fraction of each ray's distance (0.05: 5 % of the range read).
+    depth_noise_std_fraction: float = 0.0
+    depth_dropout_probability: float = 0.0  # chance per ray and update that it reads the max range
+    # Depth updated at this rate (Hz), held between updates; it must divide the control rate
+    # 1 / control_dt_s. None: a new depth image every control step.
+    depth_rate_hz: float | None = None
+    velocity_noise_std_mps: float = 0.0  # Gaussian noise per axis on the observed velocity
+    # Std (rad) per axis of a random rotation applied to the observed attitude (body frame).
+    attitude_noise_std_rad: float = 0.0
+    # Per episode the policy's command reaches the motors L control steps late, L drawn
+    # uniformly from 0..control_latency_max_steps (an int; mjquad.task.latency). 0: no latency.
+    control_latency_max_steps: int = 0
+    # Per episode the drone's true dynamics differ from the platform the controller assumes
+    # (mjquad.task.dynamics_randomization): each factor drawn uniformly in [1 - f, 1 + f] of the
+    # fraction f (< 1), the wind's magnitude uniformly in [0, wind_force_max_n] with a uniform
+    # heading. The wind is a constant horizontal force on the drone (N), not an air velocity.
+    mass_randomization_fraction: float = 0.0  # mass m (1 +- f)
+    inertia_randomization_fraction: float = 0.0  # inertia J (1 +- f), one factor for all axes
+    thrust_coeff_randomization_fraction: float = 0.0  # rotor thrust coefficient c_f (1 +- f)
+    motor_time_constant_randomization_fraction: float = 0.0  # motor time constant (1 +- f)
+    wind_force_max_n: float = 0.0  # largest constant horizontal wind force (N)
+
     def __post_init__(self):
         object.__setattr__(self, "observation", _variant(self.observation))
         _check_positive("control_dt_s", self.control_dt_s)
@@ -132,11 +171,67 @@ class TaskConfig:
             raise TaskConfigError(f"task config: v_min_mps must be in [0, first v_max), "
                                   f"got {self.v_min_mps!r}")
         _check_schedule(self.speed_limit_schedule)
+        if self.over_speed not in ("exponential", "saturating"):
+            raise TaskConfigError(f"task config: over_speed must be 'exponential' or "
+                                  f"'saturating', got {self.over_speed!r}")
+        self._check_sensor_models()
         if not self.visible_line_clearance_m >= 0.5 * self.visible_point_los_step_m:
             raise TaskConfigError(
                 f"task config: visible_line_clearance_m = {self.visible_line_clearance_m!r} must "
                 f"be >= visible_point_los_step_m / 2 = {0.5 * self.visible_point_los_step_m!r}, "
                 "or obstacles can hide between line-of-sight samples")
+
+    def _check_sensor_models(self) -> None:
+        for name in ("depth_noise_std_fraction", "velocity_noise_std_mps",
+                     "attitude_noise_std_rad"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise TaskConfigError(f"task config: {name} must be a finite number >= 0, "
+                                      f"got {value!r}")
+        if not (isinstance(self.depth_dropout_probability, (int, float))
+                and 0.0 <= self.depth_dropout_probability <= 1.0):
+            raise TaskConfigError(f"task config: depth_dropout_probability must be in [0, 1], "
+                                  f"got {self.depth_dropout_probability!r}")
+        latency = self.control_latency_max_steps
+        if isinstance(latency, bool) or not isinstance(latency, int) or latency < 0:
+            raise TaskConfigError(f"task config: control_latency_max_steps must be an int >= 0 "
+                                  f"(control steps of {self.control_dt_s} s), got {latency!r}")
+        for name in DYNAMICS_FRACTIONS:
+            value = getattr(self, name)
+            if not (_is_number(value) and 0.0 <= value < 1.0):
+                raise TaskConfigError(f"task config: {name} must be a number in [0, 1), "
+                                      f"got {value!r}")
+        if not (_is_number(self.wind_force_max_n) and self.wind_force_max_n >= 0):
+            raise TaskConfigError(f"task config: wind_force_max_n must be a finite number >= 0, "
+                                  f"got {self.wind_force_max_n!r}")
+        if self.depth_rate_hz is not None:
+            _check_positive("depth_rate_hz", self.depth_rate_hz)
+            ratio = 1.0 / (self.control_dt_s * self.depth_rate_hz)
+            if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+                raise TaskConfigError(
+                    f"task config: depth_rate_hz = {self.depth_rate_hz!r} must divide the control "
+                    f"rate 1 / control_dt_s = {1.0 / self.control_dt_s:g} Hz a whole number of "
+                    f"times (it is {ratio:g} times)")
+
+    @property
+    def depth_update_every_steps(self) -> int:
+        """Control steps between two depth images (1: every step; see depth_rate_hz)."""
+        if self.depth_rate_hz is None:
+            return 1
+        return int(round(1.0 / (self.control_dt_s * self.depth_rate_hz)))
+
+    @property
+    def has_sensor_models(self) -> bool:
+        """Whether any sensor model changes the observation (none in the -v0 task)."""
+        return (self.depth_noise_std_fraction > 0 or self.depth_dropout_probability > 0
+                or self.depth_update_every_steps > 1 or self.velocity_noise_std_mps > 0
+                or self.attitude_noise_std_rad > 0)
+
+    @property
+    def randomizes_dynamics(self) -> bool:
+        """Whether episodes draw their true dynamics (none in the -v0 task)."""
+        return (any(getattr(self, name) > 0 for name in DYNAMICS_FRACTIONS)
+                or self.wind_force_max_n > 0)
 
     @property
     def physics_dt_s(self) -> float:
@@ -151,7 +246,7 @@ class TaskConfig:
     @property
     def uses_depth(self) -> bool:
         """Whether the observation (and the obstacle-avoidance reward) uses the depth rays."""
-        return self.observation == ObservationVariant.DEPTH
+        return self.observation in (ObservationVariant.DEPTH, ObservationVariant.DEPTH_HEADING)
 
     @property
     def constrains_yaw(self) -> bool:
@@ -174,6 +269,22 @@ class TaskConfig:
         return float(v_max)
 
 
+# Task versions of the env IDs (MjQuad-<Family>-<version>): the fields each changes from the
+# defaults. v0 is the thesis's task; v1 is the high-speed task (README, "Speed").
+TASK_VERSIONS = {
+    "v0": {},
+    "v1": {"over_speed": "saturating", "speed_limit_schedule": FAST_SPEED_LIMIT_SCHEDULE},
+}
+
+
+def versioned_task_config(version: str, **overrides) -> TaskConfig:
+    """A fresh TaskConfig of task version `version` (TASK_VERSIONS), with `overrides` applied."""
+    if version not in TASK_VERSIONS:
+        raise TaskConfigError(f"task config: unknown task version {version!r}; known: "
+                              f"{sorted(TASK_VERSIONS)}")
+    return default_task_config(**{**TASK_VERSIONS[version], **overrides})
+
+
 def default_task_config(**overrides) -> TaskConfig:
     """A fresh TaskConfig with the thesis's settings, with `overrides` applied."""
     names = {f.name for f in dataclasses.fields(TaskConfig)}
@@ -190,6 +301,11 @@ def _variant(value) -> ObservationVariant:
         known = [v.value for v in ObservationVariant]
         raise TaskConfigError(f"task config: observation must be one of {known}, "
                               f"got {value!r}") from None
+
+
+def _is_number(value) -> bool:
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(value))
 
 
 def _check_positive(name: str, value: float) -> None:

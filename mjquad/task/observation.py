@@ -8,6 +8,17 @@ drone point from the drone to the target, m; velocity m/s):
   no_depth (18):   the first 18 values of `depth`
   privileged (21): [0:3] absolute position (m) | [3:21] the first 18 values of `depth`
                    (the minimum-time RL baseline: full position, no depth, no yaw constraint)
+  depth_heading (34): the layout of `depth` in the heading frame (below), not the world frame
+
+Heading frame (`depth_heading`, our deviation from the thesis): the world frame turned about
+world z by the drone's heading psi, the direction of the horizontal part of body x. The
+velocity, next-waypoint and visible-point vectors are R_psi^T v, and the rotation block holds
+R_psi^T R: roll and pitch only, its [1, 0] entry (the yaw residual) zero. Turning the whole world
+(drone, waypoints, obstacles) about z then leaves the observation unchanged, so a policy cannot
+learn one direction of travel. Degenerate case: where body x is vertical (|horizontal part| <
+HEADING_EPSILON) the heading is that of -sign(body x_z) * body z's horizontal part, the yaw that
+ZYX angles give at pitch +-90 deg with zero roll; no choice is continuous there (a heading that
+turns with the world cannot be continuous on all of SO(3)), and a flying drone never gets there.
 
 The rotation matrix R maps body-frame vectors to the world frame and is stored row-major
 (R[0,0], R[0,1], R[0,2], R[1,0], ...), so its columns are the body axes in the world frame.
@@ -32,8 +43,12 @@ POOLED_GRID_SIZE = DEPTH_GRID_SIZE // DEPTH_POOL_SIZE  # 4
 NUM_RAYS = DEPTH_GRID_SIZE * DEPTH_GRID_SIZE  # 144
 NUM_POOLED = POOLED_GRID_SIZE * POOLED_GRID_SIZE  # 16
 
+# Body x counts as vertical below this horizontal length (far above float32 rounding of R).
+HEADING_EPSILON = 1e-4
+
 OBSERVATION_SIZES = {
     ObservationVariant.DEPTH: 18 + NUM_POOLED,
+    ObservationVariant.DEPTH_HEADING: 18 + NUM_POOLED,
     ObservationVariant.NO_DEPTH: 18,
     ObservationVariant.PRIVILEGED: 21,
 }
@@ -58,6 +73,27 @@ def yaw_quaternion(yaw_rad, xp=np):
     half = 0.5 * xp.asarray(yaw_rad)
     zero = xp.zeros_like(half)
     return xp.stack([xp.cos(half), zero, zero, xp.sin(half)], axis=-1)
+
+
+def heading_cos_sin(rotation, xp=np):
+    """cos and sin (...,) of the heading psi of body-to-world rotations (..., 3, 3): the
+    direction of body x's horizontal part, or where body x is vertical that of
+    -sign(body x_z) * body z's horizontal part (module docstring)."""
+    body_x, body_z = rotation[..., :, 0], rotation[..., :, 2]  # (..., 3) world
+    vertical = xp.hypot(body_x[..., 0], body_x[..., 1]) < HEADING_EPSILON  # (...,)
+    flip = -xp.where(body_x[..., 2] >= 0, 1.0, -1.0)[..., None]
+    horizontal = xp.where(vertical[..., None], flip * body_z[..., :2], body_x[..., :2])
+    length = xp.hypot(horizontal[..., 0], horizontal[..., 1])
+    safe = length > 0  # false only for a matrix that is no rotation: heading 0
+    divisor = xp.where(safe, length, 1.0)
+    return (xp.where(safe, horizontal[..., 0] / divisor, 1.0),
+            xp.where(safe, horizontal[..., 1] / divisor, 0.0))
+
+
+def to_heading_frame(vectors, cos, sin, xp=np):
+    """World vectors (..., 3) as R_psi^T v, with cos, sin (...,) of the heading psi."""
+    x, y = vectors[..., 0], vectors[..., 1]
+    return xp.stack([cos * x + sin * y, -sin * x + cos * y, vectors[..., 2]], axis=-1)
 
 
 def _block_ray_indices() -> np.ndarray:
@@ -103,17 +139,26 @@ def build_observation(
 
     position_m, velocity_mps, next_waypoint_m, visible_point_m: (..., 3) world frame;
     rotation: (..., 3, 3) body to world; pooled_depths_m: (..., 16) (ignored without depth).
+    depth_heading turns the vectors and R into the heading frame first.
     Returns (..., observation_size(variant)).
     """
     variant = ObservationVariant(variant)
     lead = rotation.shape[:-2]
+    if variant == ObservationVariant.DEPTH_HEADING:
+        cos, sin = heading_cos_sin(rotation, xp)
+        # Every world vector, and each column of R, turned by R_psi^T.
+        velocity_mps, next_waypoint_m, visible_point_m, position_m = (
+            to_heading_frame(v, cos, sin, xp) for v in
+            (velocity_mps, next_waypoint_m, visible_point_m, position_m))
+        rotation = xp.swapaxes(to_heading_frame(xp.swapaxes(rotation, -1, -2), cos[..., None],
+                                                sin[..., None], xp), -1, -2)
     common = [
         velocity_mps,
         rotation.reshape(lead + (9,)),
         next_waypoint_m - position_m,
         visible_point_m - position_m,
     ]
-    if variant == ObservationVariant.DEPTH:
+    if variant in (ObservationVariant.DEPTH, ObservationVariant.DEPTH_HEADING):
         parts = common + [pooled_depths_m]
     elif variant == ObservationVariant.NO_DEPTH:
         parts = common

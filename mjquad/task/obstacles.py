@@ -49,8 +49,10 @@ def trunk_set(trunk_xy_m: Sequence, trunk_radius_m: Sequence, height_m: float,
     return TrunkSet(xy, radius, np.asarray(float(height_m)))
 
 
-def trunk_set_as(trunks: TrunkSet, xp) -> TrunkSet:
-    return TrunkSet(*(xp.asarray(value) for value in trunks))
+def trunk_set_as(trunks, xp):
+    """The per-track obstacle set (a TrunkSet, or any NamedTuple of arrays such as
+    mjquad.task.mixed_obstacles.ObstacleSet) with every array converted by xp.asarray."""
+    return type(trunks)(*(xp.asarray(value) for value in trunks))
 
 
 def trunks_sdf(trunks: TrunkSet, track_id, points, xp=np):

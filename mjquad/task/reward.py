@@ -16,6 +16,13 @@ Deviations that the equations leave open, and what is done here:
 - The too-fast branch of r_V (eq. 4.10) is bounded: its exponent |v|-v_max is capped at
   TaskConfig.velocity_penalty_max_excess_mps (1 m/s: r_V <= 10), the thesis's value up to there.
   Uncapped, early random flight at 3-4x the 5 m/s limit returned -1e9 per episode in training.
+- Over-speed (TaskConfig.over_speed): "exponential" is eq. 4.3/4.10 as written (the -v0 task).
+  "saturating" (the -v1 task) caps the *rate* of progress instead: above v_max, s_sp =
+  v_max/|v|, so progress pays per second what flying at v_max pays, and r_V has no too-fast
+  branch. Under the exponential cliff (progress x0.1 and r_V = 10 per m/s over) every
+  exploratory excursion above the limit costs more than it can earn, so PPO learns to shrink
+  its action noise in the 5 m/s stage; with the noise gone, later, higher limits cannot be
+  found (README, "Speed").
 - In the first `reduced_penalty_steps` steps of an episode the penalty terms (orientation,
   angular velocity, velocity, obstacle avoidance) are multiplied by `reduced_penalty_factor`.
 - The closest guiding-path point behind p, d_t and d_gp (eq. 4.2, 4.6) is sought only from 1 m
@@ -52,19 +59,30 @@ SPEED_EXPONENT_CAP = 25.0  # 20**25 = 3e32 < float32 max
 ORIENTATION_MIN_PROJECTION = 1e-3  # m (or unit length for the body axis)
 
 
-def speed_scale(speed_mps, v_min_mps, v_max_mps, xp=np):
-    """s_sp of eq. 4.3: 1 inside [v_min, v_max], decaying as 10^(v_max-|v|) / 20^(|v|-v_min)."""
+OVER_SPEED_SHAPES = ("exponential", "saturating")
+
+
+def speed_scale(speed_mps, v_min_mps, v_max_mps, xp=np, over_speed: str = "exponential"):
+    """s_sp of eq. 4.3: 1 inside [v_min, v_max], 20^(|v|-v_min) below; above v_max
+    10^(v_max-|v|) ("exponential", eq. 4.3) or v_max/|v| ("saturating": progress per second
+    stays that of v_max)."""
     above = xp.clip(speed_mps - v_max_mps, -SPEED_EXPONENT_CAP, SPEED_EXPONENT_CAP)
     below = xp.clip(v_min_mps - speed_mps, -SPEED_EXPONENT_CAP, SPEED_EXPONENT_CAP)
+    if over_speed == "saturating":
+        too_fast = v_max_mps / xp.maximum(speed_mps, v_max_mps)
+    else:
+        too_fast = 10.0 ** (-above)
     return xp.where(
         speed_mps > v_max_mps,
-        10.0 ** (-above),
+        too_fast,
         xp.where(speed_mps < v_min_mps, 20.0 ** (-below), 1.0),
     )
 
 
-def velocity_penalty(speed_mps, v_min_mps, v_max_mps, xp=np, max_excess_mps=SPEED_EXPONENT_CAP):
-    """r_V of eq. 4.10: 10^(|v|-v_max) above v_max, 20^(v_min-|v|) below v_min, else 0.
+def velocity_penalty(speed_mps, v_min_mps, v_max_mps, xp=np, max_excess_mps=SPEED_EXPONENT_CAP,
+                     over_speed: str = "exponential"):
+    """r_V of eq. 4.10: 20^(v_min-|v|) below v_min, 0 inside; above v_max 10^(|v|-v_max)
+    ("exponential") or 0 ("saturating": s_sp alone removes the gain of flying faster).
 
     The excess |v|-v_max in the exponent is capped at max_excess_mps (TaskConfig.
     velocity_penalty_max_excess_mps): uncapped, a random early policy reaching 20 m/s under a
@@ -72,9 +90,10 @@ def velocity_penalty(speed_mps, v_min_mps, v_max_mps, xp=np, max_excess_mps=SPEE
     """
     above = xp.clip(speed_mps - v_max_mps, -SPEED_EXPONENT_CAP, max_excess_mps)
     below = xp.clip(v_min_mps - speed_mps, -SPEED_EXPONENT_CAP, SPEED_EXPONENT_CAP)
+    too_fast = 0.0 if over_speed == "saturating" else 10.0**above
     return xp.where(
         speed_mps > v_max_mps,
-        10.0**above,
+        too_fast,
         xp.where(speed_mps < v_min_mps, 20.0**below, 0.0),
     )
 
@@ -132,6 +151,7 @@ def reward_terms(
     constrains_yaw: bool,
     uses_depth: bool,
     velocity_max_excess_mps: float = SPEED_EXPONENT_CAP,
+    over_speed: str = "exponential",
     xp=np,
 ):
     """Unscaled terms r_* of eq. 4.2–4.12, each (...,), keyed by REWARD_TERMS.
@@ -140,9 +160,10 @@ def reward_terms(
     along the path from its start (d_t, m); distance_to_path_m: d_gp (m); body_x_world: body x
     axis in the world frame (..., 3); visible_point_rel_m: p_gp (..., 3); waypoint_*: whether a
     waypoint was passed, the crossing point's distance to its centre and its tolerance (m);
-    crashed, non_finite: bool (...,). constrains_yaw, uses_depth: static flags of the variant.
+    crashed, non_finite: bool (...,). constrains_yaw, uses_depth: static flags of the variant;
+    over_speed: the shape above v_max (OVER_SPEED_SHAPES, static).
     """
-    s_sp = speed_scale(speed_mps, v_min_mps, v_max_mps, xp)
+    s_sp = speed_scale(speed_mps, v_min_mps, v_max_mps, xp, over_speed)
     if constrains_yaw:
         d_o = orientation_distance(body_x_world, visible_point_rel_m, xp)
     else:
@@ -161,7 +182,7 @@ def reward_terms(
         "orientation": xp.exp(d_o) - 1.0,  # eq. 4.8
         "angular_velocity": xp.linalg.norm(body_rates_radps, axis=-1),  # eq. 4.9
         "velocity": velocity_penalty(speed_mps, v_min_mps, v_max_mps, xp,
-                                     velocity_max_excess_mps),  # eq. 4.10, bounded
+                                     velocity_max_excess_mps, over_speed),  # eq. 4.10, bounded
         "obstacle_avoidance": avoidance,  # eq. 4.11
     }
     # A non-finite state makes every term meaningless: keep only the crash penalty.

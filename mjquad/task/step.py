@@ -24,6 +24,7 @@ from mjquad.task.checkpoints import (
     record_checkpoints,
 )
 from mjquad.task.config import TaskConfig
+from mjquad.task.mixed_obstacles import ObstacleSet, obstacles_sdf
 from mjquad.task.obstacles import trunk_set_as, trunks_sdf
 from mjquad.task.observation import (
     build_observation,
@@ -71,8 +72,9 @@ class TaskContext(NamedTuple):
     collision_radius_m: object  # () radius of the drone's collision sphere
     bounds_lo_m: object  # (3,) lower corner of the flight box
     bounds_hi_m: object  # (3,) upper corner of the flight box
-    # Per-track obstacles (mjquad.task.obstacles.TrunkSet) where every track has its own (the
-    # procedural forests); None: the scene's obstacles, the same for every track, in the grid.
+    # Per-track obstacles (mjquad.task.obstacles.TrunkSet, or mjquad.task.mixed_obstacles.
+    # ObstacleSet) where every track has its own (the procedural worlds); None: the scene's
+    # obstacles, the same for every track, in the grid.
     trunks: object = None
 
 
@@ -100,6 +102,8 @@ class StepResult(NamedTuple):
 def context_sdf(context: TaskContext, track_id, points, xp=np):
     """Signed distance (m) to the obstacles of each environment's track at points (N, ..., 3):
     the scene's grid, or the track's own trunks (context.trunks). track_id: (N,) int."""
+    if isinstance(context.trunks, ObstacleSet):
+        return obstacles_sdf(context.trunks, track_id, points, xp)
     if context.trunks is not None:
         return trunks_sdf(context.trunks, track_id, points, xp)
     return sdf_value(context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, points, xp)
@@ -309,6 +313,7 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
         constrains_yaw=config.constrains_yaw,
         uses_depth=config.uses_depth,
         velocity_max_excess_mps=config.velocity_penalty_max_excess_mps,
+        over_speed=config.over_speed,
         xp=xp,
     )
     reward, scaled = scale_terms(

@@ -18,7 +18,8 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser("track", help="list, inspect, plan and validate tracks")
     actions = parser.add_subparsers(dest="track_command", metavar="ACTION", required=True)
 
-    listing = actions.add_parser("list", help="list the shipped tracks")
+    listing = actions.add_parser("list", help="list the tracks found by name (the user's and "
+                                              "the shipped)")
     listing.add_argument("--scene", help="only tracks of this scene")
     listing.add_argument("--train", action="store_true", help="only tracks flagged train")
     listing.add_argument("--eval", action="store_true", help="only tracks flagged eval")
@@ -29,14 +30,15 @@ def register(subparsers) -> None:
     show.set_defaults(func=_show)
 
     plan = actions.add_parser("plan", help="plan guiding paths and store them in the track files")
-    plan.add_argument("tracks", nargs="*", help="track names or paths (default: all shipped)")
+    plan.add_argument("tracks", nargs="*", help="track names or paths (default: all found by name)")
     plan.add_argument("--resolution", type=float, default=PlannerSettings.resolution_m,
                       help="planning grid cell size in metres (default %(default)s)")
     plan.add_argument("--dry-run", action="store_true", help="plan and print, write nothing")
     plan.set_defaults(func=_plan)
 
     check = actions.add_parser("validate", help="check tracks against their scenes")
-    check.add_argument("tracks", nargs="*", help="track names or paths (default: all shipped)")
+    check.add_argument("tracks", nargs="*",
+                       help="track names or paths (default: all found by name)")
     check.set_defaults(func=_validate)
 
 
@@ -99,8 +101,10 @@ def _plan(args) -> int:
         length = float(geometry.path_length(geometry.path_arrays(points)))
         print(f"{track.name}: {len(points)} points, {length:.1f} m, planned in {seconds:.2f} s")
         if not args.dry_run:
+            margin = (f"the track's clearance_m {track.clearance_m}" if track.clearance_m is not None
+                      else f"margin {checks.PLANNING_MARGIN_M}")
             header = (f"Planned by `mjquad track plan`: clearance = collision radius {radius_m} m "
-                      f"+ margin {checks.PLANNING_MARGIN_M} m, grid {args.resolution} m.")
+                      f"+ {margin} m, grid {args.resolution} m.")
             write_guiding_path(track.file, points, header)
     return 1 if failures else 0
 

@@ -1,7 +1,9 @@
 """Track files: the YAML format, its parsing into `Track`, and the list of shipped tracks.
 
 A track (thesis §4.1.2) is a start pose, waypoints to pass in order, and a guiding path that
-connects them. Shipped tracks are `tracks/<name>.yaml`; the track's name is the file stem.
+connects them. Tracks are `<name>.yaml` files found by name in the user's track folders (e.g.
+<user data folder>/tracks/, see mjquad.paths) and the shipped tracks/; the track's name is the
+file stem.
 All positions are world coordinates in metres.
 
 Format (top-level keys; any other key is an error, to catch typos)::
@@ -11,6 +13,12 @@ Format (top-level keys; any other key is an error, to catch typos)::
                              # relative to the track file
     train: true              # optional (default false): used for training (§4.3.1)
     eval: false              # optional (default false): used for evaluation
+    clearance_m: 0.3         # optional: the margin (m) beyond the collision radius that the start,
+                             # the waypoints and the whole guiding path keep from obstacles; the
+                             # planner, the validation and the polynomial baseline use it. Without
+                             # it: planner search radius + 0.15, hard minimum and validation the
+                             # collision radius, polynomial baseline radius + 0.05 (see
+                             # mjquad.track.validate)
     start:
       position: [-25.0, 0.0, 1.5]
       yaw_deg: 0.0           # optional (default 0): heading about +z, degrees
@@ -19,6 +27,10 @@ Format (top-level keys; any other key is an error, to catch typos)::
       - position: [-10.0, 2.0, 1.5]
         direction: [1, 0, 0] # passing direction, normal of the waypoint plane (any length)
         tolerance: 1.0       # radius (m) of the disc that must be crossed, > 0
+      - position: [0.0, 2.0, 1.5]
+        yaw_deg: 90          # or a horizontal passing direction as a heading about +z, degrees
+                             # (0: +x, 90: +y); exactly one of direction and yaw_deg
+        tolerance: 1.0
     guiding_path:            # optional list of >= 2 points; planned when absent
       - [-25.0, 0.0, 1.5]
       - [-10.6, 2.0, 1.5]
@@ -31,18 +43,22 @@ checks the track against its scene. `load_track` does both and plans a missing g
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from mjquad.paths import tracks_dir
+from mjquad.paths import find_named_files, track_dirs
 
 TRACK_SUFFIX = ".yaml"
-TOP_LEVEL_KEYS = ("description", "scene", "train", "eval", "start", "waypoints", "guiding_path")
+TOP_LEVEL_KEYS = ("description", "scene", "train", "eval", "clearance_m", "start", "waypoints",
+                  "guiding_path")
 START_KEYS = ("position", "yaw_deg", "velocity")
-WAYPOINT_KEYS = ("position", "direction", "tolerance")
+WAYPOINT_KEYS = ("position", "direction", "yaw_deg", "tolerance")
+# 1e1, 5e-4: numbers to a reader, text to YAML 1.1 (which PyYAML follows) for want of a dot.
+_EXPONENT_WITHOUT_DOT = re.compile(r"^[-+]?\d+[eE][-+]?\d+$")
 
 
 class TrackError(ValueError):
@@ -84,6 +100,7 @@ class Track:
     train: bool
     eval: bool
     description: str = ""
+    clearance_m: float | None = None  # margin beyond the collision radius; None: not given
 
     @property
     def num_waypoints(self) -> int:
@@ -98,6 +115,10 @@ def _vector(file, field, value, size=3) -> np.ndarray:
     """A finite float vector of `size` entries from a YAML value, else TrackError."""
     if not isinstance(value, (list, tuple)) or len(value) != size:
         raise TrackError(file, field, value, f"must be a list of {size} numbers")
+    for entry in value:
+        if isinstance(entry, str) and _EXPONENT_WITHOUT_DOT.match(entry.strip()):
+            raise TrackError(file, field, value, f"must be a list of {size} numbers; YAML reads an exponent "
+                                                 f"without a dot as text: write {_with_dot(entry.strip())}")
     if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
         raise TrackError(file, field, value, f"must be a list of {size} numbers")
     array = np.asarray(value, dtype=np.float64)
@@ -107,9 +128,17 @@ def _vector(file, field, value, size=3) -> np.ndarray:
 
 
 def _number(file, field, value) -> float:
+    if isinstance(value, str) and _EXPONENT_WITHOUT_DOT.match(value.strip()):
+        raise TrackError(file, field, value, "must be a finite number; YAML reads an exponent without "
+                                             f"a dot as text: write {_with_dot(value.strip())}")
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
         raise TrackError(file, field, value, "must be a finite number")
     return float(value)
+
+
+def _with_dot(text: str) -> str:
+    mantissa, _, exponent = text.lower().partition("e")
+    return f"{mantissa}.0e{exponent}"
 
 
 def _flag(file, field, value) -> bool:
@@ -138,14 +167,25 @@ def _parse_waypoint(file, index, raw):
     field = f"waypoints[{index}]"
     raw = _mapping(file, field, raw, WAYPOINT_KEYS)
     position = _vector(file, f"{field}.position", _required(file, field, raw, "position"))
-    direction = _vector(file, f"{field}.direction", _required(file, field, raw, "direction"))
+    if ("direction" in raw) == ("yaw_deg" in raw):
+        raise TrackError(file, field, None, "needs exactly one of 'direction' (a vector) and "
+                                            "'yaw_deg' (a heading in degrees)")
+    if "yaw_deg" in raw:
+        yaw_rad = math.radians(_number(file, f"{field}.yaw_deg", raw["yaw_deg"]))
+        return position, np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0]), _tolerance(
+            file, field, raw)
+    direction = _vector(file, f"{field}.direction", raw["direction"])
     norm = float(np.linalg.norm(direction))
     if norm < 1e-9:
         raise TrackError(file, f"{field}.direction", raw["direction"], "must not be zero")
+    return position, direction / norm, _tolerance(file, field, raw)
+
+
+def _tolerance(file, field, raw) -> float:
     tolerance = _number(file, f"{field}.tolerance", _required(file, field, raw, "tolerance"))
     if tolerance <= 0.0:
         raise TrackError(file, f"{field}.tolerance", raw["tolerance"], "must be > 0 (metres)")
-    return position, direction / norm, tolerance
+    return tolerance
 
 
 def _parse_scene(file, value) -> str:
@@ -184,6 +224,12 @@ def track_from_dict(raw, file="<dict>") -> Track:
     description = raw.get("description", "")
     if not isinstance(description, str):
         raise TrackError(file, "description", description, "must be text")
+    clearance_m = None
+    if raw.get("clearance_m") is not None:
+        clearance_m = _number(file, "clearance_m", raw["clearance_m"])
+        if clearance_m < 0.0:
+            raise TrackError(file, "clearance_m", raw["clearance_m"],
+                             "must be >= 0 (metres beyond the collision radius)")
     return Track(
         name=file.stem,
         file=file,
@@ -198,6 +244,7 @@ def track_from_dict(raw, file="<dict>") -> Track:
         train=_flag(file, "train", raw.get("train", False)),
         eval=_flag(file, "eval", raw.get("eval", False)),
         description=description,
+        clearance_m=clearance_m,
     )
 
 
@@ -205,10 +252,13 @@ def read_track_yaml(path) -> dict:
     """The YAML content of a track file as a dict; TrackError on unreadable or malformed YAML."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as error:
         raise TrackError(path, None, None,
                          f"cannot read the track file ({error.strerror})") from error
+    except UnicodeDecodeError as error:
+        raise TrackError(path, None, None, f"not UTF-8 text (byte 0x{error.object[error.start]:02x} "
+                                           f"at offset {error.start})") from None
     try:
         raw = yaml.safe_load(text)
     except yaml.YAMLError as error:
@@ -221,11 +271,17 @@ def read_track_yaml(path) -> dict:
     return raw
 
 
+def track_files() -> dict[str, Path]:
+    """name -> YAML file of every track found by name (user folders first, then shipped)."""
+    return find_named_files(track_dirs(), TRACK_SUFFIX)
+
+
 def list_tracks(scene: str | None = None, train: bool | None = None,
                 eval: bool | None = None) -> list[str]:
-    """Names of the shipped tracks, sorted, optionally filtered by scene and train/eval flags."""
+    """Names of the tracks found by name (the user's and the shipped ones), sorted, optionally
+    filtered by scene and train/eval flags."""
     names = []
-    for path in sorted(tracks_dir().glob(f"*{TRACK_SUFFIX}")):
+    for name, path in track_files().items():
         raw = read_track_yaml(path)
         if scene is not None and raw.get("scene") != scene:
             continue
@@ -233,23 +289,29 @@ def list_tracks(scene: str | None = None, train: bool | None = None,
             continue
         if eval is not None and bool(raw.get("eval", False)) != eval:
             continue
-        names.append(path.stem)
+        names.append(name)
     return names
 
 
 def resolve_track_path(name_or_path) -> Path:
-    """Path of a shipped track name or of an existing .yaml file; TrackError if neither."""
+    """Path of a track name (see list_tracks) or of an existing .yaml file; TrackError if neither."""
     text = str(name_or_path)
     path = Path(text).expanduser()
     if text.endswith((".yaml", ".yml")) or path.is_file():
         if not path.is_file():
             raise TrackError(path, None, None, "track file does not exist")
         return path.resolve()
-    shipped = tracks_dir() / f"{text}{TRACK_SUFFIX}"
-    if shipped.is_file():
-        return shipped
-    available = ", ".join(list_tracks()) or "(none)"
-    raise TrackError(text, None, None, f"unknown track; available tracks: {available}")
+    found = track_files().get(text)
+    if found is not None:
+        return found
+    raise TrackError(text, None, None, unknown_track_reason())
+
+
+def unknown_track_reason() -> str:
+    """Why a name is no track: the names there are and the folders searched."""
+    available = ", ".join(track_files()) or "(none)"
+    folders = ", ".join(str(folder) for folder in track_dirs())
+    return f"unknown track; available tracks: {available} (searched {folders})"
 
 
 def parse_track_file(name_or_path) -> Track:

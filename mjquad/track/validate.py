@@ -10,8 +10,11 @@ platform's collision radius (models/platform.yaml). A valid track has
   disc in its direction, as the drone must, eq. 3.20) and starts within `MAX_START_OFFSET_M`
   of the start (the task ends episodes that stray far from the path).
 
-A track without a guiding path gets one from the planner with clearance r + PLANNING_MARGIN_M;
-when the planner finds none, the unreachable waypoint is named.
+A track that gives `clearance_m` (its margin beyond r) must keep r + clearance_m instead of r
+everywhere above, and its planned path keeps that too. A track without a guiding path gets one
+from the planner, which searches with clearance r + clearance_m, or r + PLANNING_MARGIN_M for a
+track without one (then only r is kept where a waypoint sits in a narrower gap); when the planner
+finds none, the unreachable waypoint is named.
 """
 
 from __future__ import annotations
@@ -30,6 +33,24 @@ from mjquad.track.schema import Track, TrackError
 PLANNING_MARGIN_M = 0.15  # planned paths keep collision radius + this where space allows
 PATH_CHECK_STEP_M = 0.05  # sample spacing of the guiding-path collision check
 MAX_START_OFFSET_M = 1.0  # largest allowed distance from the start to the guiding path
+
+
+def required_clearance_m(track: Track, radius_m: float) -> float:
+    """The distance (m) from obstacles the track's points and path must keep: r + clearance_m."""
+    return radius_m + (track.clearance_m or 0.0)
+
+
+def planning_clearance_m(track: Track, radius_m: float) -> float:
+    """The clearance (m) the planner's search keeps: r + the track's margin or PLANNING_MARGIN_M."""
+    margin = PLANNING_MARGIN_M if track.clearance_m is None else track.clearance_m
+    return radius_m + margin
+
+
+def _clearance_text(track: Track, radius_m: float) -> str:
+    if track.clearance_m is None:
+        return f"the collision radius {radius_m} m"
+    return (f"the collision radius {radius_m} m + the track's clearance_m {track.clearance_m} m"
+            f" = {required_clearance_m(track, radius_m):.3g} m")
 
 
 def collision_radius_m() -> float:
@@ -62,6 +83,7 @@ def _inside_bounds(points, lo, hi) -> np.ndarray:
 
 
 def _check_point(track, field, position, distance_m, radius_m, scene):
+    required_m = required_clearance_m(track, radius_m)
     if not _inside_bounds(position, scene.flight_bounds_lo, scene.flight_bounds_hi):
         raise TrackError(track.file, field, position,
                          f"outside the flight volume of scene '{scene.name}' "
@@ -69,10 +91,10 @@ def _check_point(track, field, position, distance_m, radius_m, scene):
     if distance_m < 0.0:
         raise TrackError(track.file, field, position,
                          f"inside an obstacle of scene '{scene.name}' (SDF {distance_m:.3f} m)")
-    if distance_m < radius_m:
+    if distance_m < required_m:
         raise TrackError(track.file, field, position,
-                         f"closer to an obstacle ({distance_m:.3f} m) than the collision radius "
-                         f"{radius_m} m")
+                         f"closer to an obstacle ({distance_m:.3f} m) than "
+                         f"{_clearance_text(track, radius_m)}")
 
 
 def _first_passing_segment(path: np.ndarray, position, direction, tolerance_m, first_segment: int):
@@ -92,13 +114,13 @@ def check_guiding_path(track: Track, scene, radius_m: float) -> None:
         raise TrackError(track.file, f"guiding_path[{i}]", path[i],
                          f"outside the flight volume of scene '{scene.name}'")
     closest = segment_distances(scene.sdf, path[:-1], path[1:], PATH_CHECK_STEP_M).min(axis=-1)
-    colliding = np.flatnonzero(closest < radius_m)
+    colliding = np.flatnonzero(closest < required_clearance_m(track, radius_m))
     if len(colliding):
         i = int(colliding[0])
         raise TrackError(track.file, f"guiding_path[{i}]", path[i],
                          f"the segment to guiding_path[{i + 1}] {path[i + 1].tolist()} passes "
                          f"{closest[i]:.3f} m from an obstacle (through an obstacle or closer than "
-                         f"the collision radius {radius_m} m)")
+                         f"{_clearance_text(track, radius_m)})")
     segment = 0
     for k in range(track.num_waypoints):
         segment = _first_passing_segment(path, track.waypoint_positions[k],
@@ -133,6 +155,20 @@ def check_points(track: Track, scene, radius_m: float) -> None:
     for k in range(track.num_waypoints):
         _check_point(track, f"waypoints[{k}].position", track.waypoint_positions[k],
                      float(distances[k]), radius_m, scene)
+    check_waypoint_spacing(track)
+
+
+def check_waypoint_spacing(track: Track) -> None:
+    """Each waypoint lies beyond the tolerance discs of the one before it (TrackError otherwise):
+    a waypoint within the previous one's tolerance is passed in the same crossing, or never,
+    so such a track validates but cannot be flown."""
+    for k in range(1, track.num_waypoints):
+        gap_m = float(np.linalg.norm(track.waypoint_positions[k] - track.waypoint_positions[k - 1]))
+        reach_m = float(max(track.waypoint_tolerances_m[k], track.waypoint_tolerances_m[k - 1]))
+        if gap_m <= reach_m:
+            raise TrackError(track.file, f"waypoints[{k}].position", track.waypoint_positions[k],
+                             f"{gap_m:.3f} m from waypoints[{k - 1}], within the tolerance {reach_m:g} m: "
+                             "the two cannot be passed one after the other")
 
 
 def plan_track_path(track: Track, scene=None, radius_m: float | None = None,
@@ -144,8 +180,8 @@ def plan_track_path(track: Track, scene=None, radius_m: float | None = None,
     try:
         return plan_guiding_path(
             scene.sdf, track.start_position, track.waypoint_positions,
-            radius_m + PLANNING_MARGIN_M, directions=track.waypoint_directions,
-            min_clearance_m=radius_m, bounds_lo=scene.flight_bounds_lo,
+            planning_clearance_m(track, radius_m), directions=track.waypoint_directions,
+            min_clearance_m=required_clearance_m(track, radius_m), bounds_lo=scene.flight_bounds_lo,
             bounds_hi=scene.flight_bounds_hi, settings=settings)
     except PlannerError as error:
         index = min(error.leg_index or 0, track.num_waypoints - 1)

@@ -1,0 +1,86 @@
+"""Robustness of a pilot to perturbations that grow one axis at a time (`mjquad robustness`).
+
+Each axis is one TaskConfig field of the sensor models, control latency or randomized dynamics
+(mjquad.task.sensors, latency, dynamics_randomization), swept from 0 (the default task) to its
+largest value; every point is an `evaluate` of the same runs and seeds with that field set, on
+the CPU. The zero point is the same task for every axis, so it is flown once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjquad.evaluation.evaluate import evaluate
+from mjquad.evaluation.pilots import load_pilot
+from mjquad.task.config import default_task_config
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One perturbation: `field` of TaskConfig swept from 0 to `max_value` (in `unit`);
+    `to_field` turns a value in `unit` into the field's value."""
+
+    name: str
+    field: str
+    unit: str
+    max_value: float
+    to_field: object = float
+
+
+def _latency_steps(ms: float) -> int:
+    return int(round(ms / 10.0))  # control steps of the default 10 ms
+
+
+AXES = (
+    Axis("mass", "mass_randomization_fraction", "% (±)", 30.0, lambda percent: percent / 100.0),
+    Axis("latency", "control_latency_max_steps", "ms (max)", 40.0, _latency_steps),
+    Axis("depth_noise", "depth_noise_std_fraction", "% std", 10.0, lambda percent: percent / 100.0),
+    Axis("velocity_noise", "velocity_noise_std_mps", "m/s std", 0.5),
+    Axis("wind", "wind_force_max_n", "N (max)", 1.5),
+)
+AXIS_NAMES = tuple(axis.name for axis in AXES)
+COLUMNS = ("axis", "value", "unit", "field", "field_value", "success_rate", "mean_speed_mps",
+           "min_clearance_m")
+
+
+def axis_values(axis: Axis, points: int) -> list[float]:
+    """`points` values from 0 to axis.max_value, evenly spaced (points >= 2)."""
+    if points < 2:
+        raise ValueError(f"points must be >= 2 (0 and the largest value), got {points}")
+    return [float(v) for v in np.linspace(0.0, axis.max_value, points)]
+
+
+def robustness_rows(pilot, track: str, runs: int = 10, seed: int = 0, points: int = 3,
+                    axes=AXES, nthread: int = 0) -> list[dict]:
+    """One row (COLUMNS) per axis and value: success rate, mean speed (m/s, mean over runs) and
+    min clearance (m, min over runs) of `runs` runs of `pilot` on `track` seeded seed + i."""
+    pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
+    flown = {}  # config -> summary: the zero point (and any repeat) is flown once
+    rows = []
+    for axis in axes:
+        for value in axis_values(axis, points):
+            field_value = axis.to_field(value)
+            config = default_task_config(**{axis.field: field_value})
+            if config not in flown:
+                flown[config] = evaluate(pilot, track, runs=runs, seed=seed, config=config,
+                                         nthread=nthread).summary
+            summary = flown[config]
+            rows.append({"axis": axis.name, "value": value, "unit": axis.unit,
+                         "field": axis.field, "field_value": field_value,
+                         "success_rate": summary.success_rate,
+                         "mean_speed_mps": summary.mean_speed_mps,
+                         "min_clearance_m": summary.min_clearance_m})
+    return rows
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """The rows as a Markdown table: one line per axis and value."""
+    lines = ["| axis | value | success | mean speed (m/s) | min clearance (m) |",
+             "| --- | --- | --- | --- | --- |"]
+    for row in rows:
+        lines.append(f"| {row['axis']} | {row['value']:g} {row['unit']} | "
+                     f"{row['success_rate']:.0%} | {row['mean_speed_mps']:.2f} | "
+                     f"{row['min_clearance_m']:.3f} |")
+    return "\n".join(lines)

@@ -1,0 +1,491 @@
+"""Procedural mixed worlds with a track each: the training distribution of MjQuad-MixedRandom.
+
+A variant is drawn from one integer seed in a local frame whose +x is the direction of travel,
+then turned as a whole (obstacles, track, guiding path) by a uniform yaw about world z, so a
+variant may be flown in any direction. In the local frame, on a `length_m` x `width_m` patch:
+
+- trunks: capsules of varied radius placed by dart throwing where they cross
+  `reference_height_m` (mjquad.scene.forest.place_trunks: the gap rule holds at flight height),
+  each leaning by a tilt uniform in [0, max_tilt_deg] towards a uniform azimuth, its axis
+  running from the ground to `trunk_top_m`; densities from sparse to dense, per variant;
+- the floor z = 0 and, for `ceiling_probability` of the variants, a ceiling plane
+  `ceiling_gap_range_m` above the highest of the start and the waypoints;
+- boxes, axis-aligned in the local frame (so turned by the variant's yaw): for
+  `wall_probability` of the variants 1-2 walls across the patch, each four boxes around a
+  rectangular opening near where a leg of the track crosses it; for `gate_probability` 1-2
+  gates, square frames of four bars centred on a waypoint and facing its horizontal passing
+  direction; free-standing blocks on the ground at `block_density_range_per_m2`;
+- a track: a start near the patch's -x end and 2-6 waypoints towards its +x end at random
+  lateral offsets and heights (`altitude_range_m`), each passed along the direction from the
+  previous point. Obstacles whose surface comes closer than the drone's collision radius plus
+  `waypoint_margin_m` to the start or a waypoint are removed (gates excepted).
+
+The guiding path is planned in the local frame (mjquad.track.planner) on a grid SDF of the
+variant (`planning_sdf`), then turned with the rest; a seed whose track cannot be planned draws
+again from a derived seed, so every seed yields a variant. The obstacles are a
+mjquad.task.mixed_obstacles.TrackObstacles in the world frame: the task's analytic SDF and both
+backends' depth rays (mjquad.backends.obstacle_rays) read them.
+
+Drawing and planning a variant takes 0.43 s on one core on average (0.05-0.93 s over seeds
+0-11, mostly the planner), so drawn variants are kept in a per-machine cache (`cache_dir`), one
+atomic file per seed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from mjquad.fileio import UnreadableCacheWarning, atomic_write, read_npz
+from mjquad.scene.forest import ForestParams, place_trunks
+from mjquad.scene.random_forest import cached_track, draw_track_points
+from mjquad.scene.mjcf import SceneDescription, ground_plane
+from mjquad.sdf.bake import BakeParams, grid_layout
+from mjquad.sdf.grid import SDFGrid
+from mjquad.task.mixed_obstacles import TrackObstacles, box_distances, capsule_distances
+from mjquad.track.planner import PlannerError, PlannerSettings, plan_guiding_path
+from mjquad.track.schema import Track
+
+SCENE_NAME = "mixed_random"
+# Redraws of a seed whose track cannot be planned before giving up.
+_MAX_REDRAWS = 20
+# Fewer seeds than this are drawn in the calling process (a pool costs more to start).
+_POOL_MIN_SEEDS = 32
+# Part of the cache key: raise it whenever the drawing of a variant changes.
+CACHE_VERSION = 2
+
+
+@dataclass(frozen=True)
+class MixedDistribution:
+    """Ranges the obstacles and the track of a variant are drawn from (metres, degrees)."""
+
+    length_m: float = 30.0  # local patch extent along the direction of travel, centred on 0
+    width_m: float = 14.0  # and across it
+    density_range_per_m2: tuple = (0.005, 0.08)  # trunks per m^2, sparse to dense
+    radius_low_range_m: tuple = (0.08, 0.2)  # each variant's thinnest trunk radius
+    radius_high_range_m: tuple = (0.2, 0.5)  # and its thickest
+    min_gap_range_m: tuple = (1.2, 2.5)  # free distance between trunk surfaces at the
+    reference_height_m: float = 2.5  # height where the gap rule holds
+    max_tilt_deg: float = 25.0  # trunk axis from vertical
+    trunk_top_m: float = 9.0  # trunk axes run from z = 0 to this height (above the volume)
+    flight_ceiling_m: float = 8.0  # top of the flight volume
+    ceiling_probability: float = 0.5  # share of variants with a ceiling plane
+    ceiling_gap_range_m: tuple = (2.5, 3.0)  # ceiling above the highest track point
+    waypoint_count_range: tuple = (2, 6)  # inclusive
+    altitude_range_m: tuple = (1.0, 4.0)  # of the start and the waypoints
+    lateral_margin_m: float = 2.5  # waypoints keep this from the patch's long sides
+    end_margin_m: float = 3.0  # start and last waypoint keep this from its short sides
+    waypoint_tolerance_m: float = 1.0
+    # Obstacle surface to start / waypoint: at least the collision radius plus this.
+    waypoint_margin_m: float = 0.75
+    planner_margin_m: float = 0.35  # the guiding path's search keeps collision radius + this
+    planner_min_margin_m: float = 0.1  # every guiding-path segment keeps collision radius + this
+    planner_resolution_m: float = 0.2
+    # The planning grid holds exact distances up to this (m); beyond, it reads this value. Above
+    # the planner's preferred clearance (2 x its clearance), so the plan does not change.
+    planning_sdf_cap_m: float = 2.0
+    # --- boxes (axis-aligned in the local frame, so turned by the variant's yaw) ---
+    wall_probability: float = 0.5  # share of variants with walls across the patch
+    max_walls: int = 2  # 1..max_walls walls, each across a leg of the track
+    wall_thickness_range_m: tuple = (0.2, 0.4)
+    opening_width_range_m: tuple = (1.6, 3.0)  # the rectangular hole of a wall
+    opening_height_range_m: tuple = (1.6, 2.5)
+    opening_jitter_m: float = 0.5  # hole centre off the straight leg, at most
+    gate_probability: float = 0.5  # share of variants with gates on waypoints
+    max_gates: int = 2
+    gate_inner_half_range_m: tuple = (0.8, 1.1)  # half side of the square opening
+    gate_bar_half_m: float = 0.1  # half thickness of a bar, across and along the path
+    block_density_range_per_m2: tuple = (0.0, 0.01)  # free-standing boxes on the ground
+    block_half_range_m: tuple = (0.3, 1.5)  # half sides in x and y
+    block_height_range_m: tuple = (0.5, 4.0)
+
+    @property
+    def max_capsules(self) -> int:
+        """Upper bound of a variant's trunk count (the padded size of the capsule arrays)."""
+        return int(math.ceil(self.density_range_per_m2[1] * self.length_m * self.width_m))
+
+    @property
+    def max_boxes(self) -> int:
+        """Upper bound of a variant's box count (the padded size of the box arrays)."""
+        blocks = int(math.ceil(self.block_density_range_per_m2[1] * self.length_m * self.width_m))
+        return 4 * self.max_walls + 4 * self.max_gates + blocks
+
+    @property
+    def local_lo(self) -> np.ndarray:
+        return np.array([-self.length_m / 2, -self.width_m / 2, 0.0])
+
+    @property
+    def local_hi(self) -> np.ndarray:
+        return np.array([self.length_m / 2, self.width_m / 2, self.flight_ceiling_m])
+
+    @property
+    def world_half_m(self) -> float:
+        """Half side of the world's flight square: holds the patch turned by any yaw."""
+        return float(math.ceil(math.hypot(self.length_m / 2, self.width_m / 2)) + 0.5)
+
+    @property
+    def bounds_lo(self) -> np.ndarray:
+        return np.array([-self.world_half_m, -self.world_half_m, 0.0])
+
+    @property
+    def bounds_hi(self) -> np.ndarray:
+        return np.array([self.world_half_m, self.world_half_m, self.flight_ceiling_m])
+
+
+class MixedVariant(NamedTuple):
+    """One drawn world with its track (world frame)."""
+
+    seed: int
+    obstacles: TrackObstacles
+    track: Track
+    yaw_rad: float  # the turn from the local frame to the world
+    density_per_m2: float  # drawn target trunk density (the placed count may be lower)
+    gate_waypoints: tuple = ()  # indices of the waypoints that sit in a gate
+
+
+def _uniform(rng, bounds) -> float:
+    return float(rng.uniform(bounds[0], bounds[1]))
+
+
+def _yaw_matrix(yaw_rad: float) -> np.ndarray:
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _draw_trunks(rng, d: MixedDistribution):
+    """Trunk axes (start (n, 3) on the ground, end (n, 3) at trunk_top_m) and radii (n,), and
+    the drawn density."""
+    density = _uniform(rng, d.density_range_per_m2)
+    radius_range = (_uniform(rng, d.radius_low_range_m), _uniform(rng, d.radius_high_range_m))
+    params = ForestParams(size_x_m=d.length_m, size_y_m=d.width_m, density_per_m2=density,
+                          trunk_radius_range_m=radius_range,
+                          min_gap_m=_uniform(rng, d.min_gap_range_m),
+                          trunk_height_m=d.trunk_top_m, flight_ceiling_m=d.flight_ceiling_m,
+                          seed=int(rng.integers(2**31)))
+    crossing_xy, radii = place_trunks(params)  # where the axes cross reference_height_m
+    count = len(radii)
+    tilt = np.radians(rng.uniform(0.0, d.max_tilt_deg, count))
+    azimuth = rng.uniform(-np.pi, np.pi, count)
+    lean = np.tan(tilt)[:, None] * np.stack([np.cos(azimuth), np.sin(azimuth)], -1)  # per m up
+    crossing = np.concatenate([crossing_xy, np.full((count, 1), d.reference_height_m)], -1)
+    start = crossing.copy()
+    start[:, :2] -= lean * d.reference_height_m
+    start[:, 2] = 0.0
+    end = crossing.copy()
+    end[:, :2] += lean * (d.trunk_top_m - d.reference_height_m)
+    end[:, 2] = d.trunk_top_m
+    return start, end, radii, density
+
+
+def _wall_boxes(rng, d: MixedDistribution, start, waypoints, top_m):
+    """Boxes (centres (n, 3), half sizes (n, 3)) of walls across the patch, each at the middle
+    of a leg, with a rectangular opening near where the straight leg crosses it: four boxes
+    around the hole (below, above, either side)."""
+    if rng.uniform() >= d.wall_probability:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    points = np.vstack([start, waypoints])
+    legs = rng.permutation(len(waypoints))[:int(rng.integers(1, d.max_walls + 1))]
+    centres, halves = [], []
+    half_w = d.width_m / 2
+    for leg in legs:
+        a, b = points[leg], points[leg + 1]
+        middle = 0.5 * (a + b) + np.concatenate([[0.0], rng.uniform(-1, 1, 2)
+                                                 * d.opening_jitter_m])
+        thick = 0.5 * _uniform(rng, d.wall_thickness_range_m)
+        hole_w = 0.5 * _uniform(rng, d.opening_width_range_m)
+        hole_h = 0.5 * _uniform(rng, d.opening_height_range_m)
+        y0, y1 = np.clip(middle[1] + np.array([-hole_w, hole_w]), -half_w + 0.3, half_w - 0.3)
+        z0, z1 = max(middle[2] - hole_h, 0.3), min(middle[2] + hole_h, top_m - 0.3)
+        x = middle[0]
+        for (ylo, yhi), (zlo, zhi) in (((-half_w, half_w), (0.0, z0)),
+                                       ((-half_w, half_w), (z1, top_m)),
+                                       ((-half_w, y0), (z0, z1)), ((y1, half_w), (z0, z1))):
+            if yhi - ylo > 1e-3 and zhi - zlo > 1e-3:
+                centres.append([x, 0.5 * (ylo + yhi), 0.5 * (zlo + zhi)])
+                halves.append([thick, 0.5 * (yhi - ylo), 0.5 * (zhi - zlo)])
+    return np.array(centres).reshape(-1, 3), np.array(halves).reshape(-1, 3)
+
+
+def _gate_boxes(rng, d: MixedDistribution, waypoints, directions):
+    """Square frames of four bars (centres, half sizes, yaws) centred on some waypoints, facing
+    the horizontal passing direction; a bottom bar below the ground is left out. Returns the
+    boxes and the gated waypoint indices."""
+    if rng.uniform() >= d.gate_probability:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), ()
+    count = int(rng.integers(1, d.max_gates + 1))
+    gated = tuple(sorted(int(i) for i in rng.permutation(len(waypoints))[:count]))
+    centres, halves, yaws = [], [], []
+    t = d.gate_bar_half_m
+    for index in gated:
+        inner = _uniform(rng, d.gate_inner_half_range_m)
+        yaw = float(np.arctan2(directions[index, 1], directions[index, 0]))
+        across = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+        up = np.array([0.0, 0.0, 1.0])
+        wp = waypoints[index]
+        bars = [(wp + (inner + t) * up, [t, inner + 2 * t, t]),
+                (wp - (inner + t) * up, [t, inner + 2 * t, t]),
+                (wp + (inner + t) * across, [t, t, inner]),
+                (wp - (inner + t) * across, [t, t, inner])]
+        for centre, half in bars:
+            if centre[2] + half[2] > 0.0:
+                centres.append(centre)
+                halves.append(half)
+                yaws.append(yaw)
+    return (np.array(centres).reshape(-1, 3), np.array(halves).reshape(-1, 3), np.array(yaws),
+            gated)
+
+
+def _block_boxes(rng, d: MixedDistribution):
+    """Free-standing boxes on the ground, axis-aligned in the local frame."""
+    area = d.length_m * d.width_m
+    count = int(round(_uniform(rng, d.block_density_range_per_m2) * area))
+    half_xy = rng.uniform(*d.block_half_range_m, (count, 2))
+    height = rng.uniform(*d.block_height_range_m, count)
+    xy = rng.uniform(d.local_lo[:2], d.local_hi[:2], (count, 2))
+    centres = np.concatenate([xy, 0.5 * height[:, None]], -1)
+    return centres, np.concatenate([half_xy, 0.5 * height[:, None]], -1)
+
+
+def _clear_points(obstacles: TrackObstacles, points, clearance_m) -> TrackObstacles:
+    """Without the capsules and boxes whose surface comes within clearance_m of a point."""
+    capsule_gap = capsule_distances(points[:, None, :], obstacles.capsule_start_m[None],
+                                    obstacles.capsule_end_m[None],
+                                    obstacles.capsule_radius_m[None])[:, 0, :]  # (P, c)
+    yaw = obstacles.box_yaw_rad
+    box_gap = box_distances(points[:, None, :], obstacles.box_centre_m[None],
+                            obstacles.box_half_m[None],
+                            np.stack([np.cos(yaw), np.sin(yaw)], -1)[None])[:, 0, :]  # (P, b)
+    keep_c = np.all(capsule_gap >= clearance_m, axis=0)
+    keep_b = np.all(box_gap >= clearance_m, axis=0)
+    return obstacles._replace(
+        capsule_start_m=obstacles.capsule_start_m[keep_c],
+        capsule_end_m=obstacles.capsule_end_m[keep_c],
+        capsule_radius_m=obstacles.capsule_radius_m[keep_c],
+        box_centre_m=obstacles.box_centre_m[keep_b], box_half_m=obstacles.box_half_m[keep_b],
+        box_yaw_rad=obstacles.box_yaw_rad[keep_b])
+
+
+def planning_sdf(obstacles: TrackObstacles, d: MixedDistribution,
+                 source_hash: str = SCENE_NAME) -> SDFGrid:
+    """The variant's SDF (local frame) on a grid at planner_resolution_m over the patch, for the
+    guiding-path planner: exact where below planning_sdf_cap_m, that value elsewhere. Each
+    obstacle is evaluated only on the grid block within the cap of it, which makes the grid
+    cost ~ obstacles x block instead of obstacles x grid."""
+    spacing = d.planner_resolution_m
+    origin, shape = grid_layout(d.local_lo, d.local_hi,
+                                BakeParams(resolution_m=spacing, padding_m=0.4))
+    axes = [origin[i] + spacing * np.arange(shape[i]) for i in range(3)]
+    ceiling = math.inf if obstacles.ceiling_m is None else obstacles.ceiling_m
+    z = axes[2][None, None, :]
+    values = np.broadcast_to(np.minimum(np.minimum(z, ceiling - z), d.planning_sdf_cap_m),
+                             shape).copy()
+    reach = d.planning_sdf_cap_m
+
+    def update(lo, hi, distance):
+        """values = min(values, distance(points)) on the cells within [lo, hi] (3,)."""
+        first = np.clip(np.floor((lo - origin) / spacing).astype(int), 0, shape)
+        last = np.clip(np.ceil((hi - origin) / spacing).astype(int) + 1, 0, shape)
+        if np.any(last <= first):
+            return
+        block = np.stack(np.meshgrid(*(axes[i][first[i]:last[i]] for i in range(3)),
+                                     indexing="ij"), axis=-1)  # (bx, by, bz, 3)
+        view = values[first[0]:last[0], first[1]:last[1], first[2]:last[2]]
+        np.minimum(view, distance(block), out=view)
+
+    for a, b, r in zip(obstacles.capsule_start_m, obstacles.capsule_end_m,
+                       obstacles.capsule_radius_m):
+        margin = r + reach
+        update(np.minimum(a, b) - margin, np.maximum(a, b) + margin,
+               lambda p: capsule_distances(p, a[None], b[None], np.array([r]))[..., 0])
+    for c, h, yaw in zip(obstacles.box_centre_m, obstacles.box_half_m, obstacles.box_yaw_rad):
+        extent = np.abs(_yaw_matrix(yaw)) @ h + reach  # the turned box's bounding half sizes
+        cos_sin = np.array([[math.cos(yaw), math.sin(yaw)]])
+        update(c - extent, c + extent,
+               lambda p: box_distances(p, c[None], h[None], cos_sin)[..., 0])
+    return SDFGrid(values=values, origin=origin, spacing_m=spacing, source_hash=source_hash)
+
+
+def _turned(obstacles: TrackObstacles, rotation: np.ndarray, yaw_rad: float) -> TrackObstacles:
+    return obstacles._replace(
+        capsule_start_m=obstacles.capsule_start_m @ rotation.T,
+        capsule_end_m=obstacles.capsule_end_m @ rotation.T,
+        box_centre_m=obstacles.box_centre_m @ rotation.T,
+        box_yaw_rad=np.angle(np.exp(1j * (obstacles.box_yaw_rad + yaw_rad))))
+
+
+def _attempt(seed: int, attempt: int, d: MixedDistribution,
+             collision_radius_m: float) -> MixedVariant:
+    rng = np.random.default_rng([seed, attempt])
+    start_c, end_c, radii, density = _draw_trunks(rng, d)
+    start, waypoints = draw_track_points(rng, d)  # the forest rule, on the local patch
+    track_points = np.vstack([start, waypoints])
+    ceiling = None
+    if rng.uniform() < d.ceiling_probability:
+        ceiling = float(track_points[:, 2].max() + _uniform(rng, d.ceiling_gap_range_m))
+    top = d.flight_ceiling_m if ceiling is None else min(d.flight_ceiling_m, ceiling)
+    previous = np.vstack([start, waypoints[:-1]])
+    directions = waypoints - previous
+    directions /= np.linalg.norm(directions, axis=-1, keepdims=True)
+    wall_c, wall_h = _wall_boxes(rng, d, start, waypoints, d.trunk_top_m)
+    block_c, block_h = _block_boxes(rng, d)
+    box_c, box_h = np.vstack([wall_c, block_c]), np.vstack([wall_h, block_h])
+    obstacles = TrackObstacles(start_c, end_c, radii, box_c, box_h, np.zeros(len(box_c)),
+                               ceiling)
+    obstacles = _clear_points(obstacles, track_points, collision_radius_m + d.waypoint_margin_m)
+    # Gates come after the clearing: their bars frame a waypoint closer than that on purpose.
+    gate_c, gate_h, gate_yaw, gated = _gate_boxes(rng, d, waypoints, directions)
+    obstacles = obstacles._replace(
+        box_centre_m=np.vstack([obstacles.box_centre_m, gate_c]),
+        box_half_m=np.vstack([obstacles.box_half_m, gate_h]),
+        box_yaw_rad=np.concatenate([obstacles.box_yaw_rad, gate_yaw]))
+    sdf = planning_sdf(obstacles, d, source_hash=f"{SCENE_NAME}-{seed}-{attempt}")
+    path = plan_guiding_path(
+        sdf, start, waypoints, collision_radius_m + d.planner_margin_m, directions=directions,
+        min_clearance_m=collision_radius_m + d.planner_min_margin_m,
+        bounds_lo=d.local_lo + [0, 0, 0.5], bounds_hi=np.array([*d.local_hi[:2], top - 0.5]),
+        settings=PlannerSettings(resolution_m=d.planner_resolution_m))
+    yaw = float(rng.uniform(-np.pi, np.pi))
+    rotation = _yaw_matrix(yaw)
+    start, waypoints, directions, path = (array @ rotation.T for array in
+                                          (start, waypoints, directions, path))
+    obstacles = _turned(obstacles, rotation, yaw)
+    start_yaw = float(np.arctan2(directions[0, 1], directions[0, 0]))
+    track = Track(
+        name=f"{SCENE_NAME}_{seed}", file=Path(f"<{SCENE_NAME} seed {seed}>"), scene=SCENE_NAME,
+        start_position=start, start_yaw_rad=start_yaw, start_velocity=np.zeros(3),
+        waypoint_positions=waypoints, waypoint_directions=directions,
+        waypoint_tolerances_m=np.full(len(waypoints), d.waypoint_tolerance_m),
+        guiding_path=path, train=True, eval=True,
+        description=(f"procedural mixed world, seed {seed}: {len(obstacles.capsule_radius_m)} "
+                     f"trunks (density {density:.3f}/m2), {len(obstacles.box_yaw_rad)} boxes "
+                     f"({len(gated)} gates), "
+                     f"ceiling {'none' if ceiling is None else f'{ceiling:.2f} m'}, "
+                     f"yaw {math.degrees(yaw):.0f} deg"))
+    return MixedVariant(int(seed), obstacles, track, yaw, density, gated)
+
+
+def sample_mixed_variant(seed: int, distribution: MixedDistribution = MixedDistribution(),
+                         collision_radius_m: float | None = None) -> MixedVariant:
+    """The variant of `seed` (deterministic). collision_radius_m: the drone's (default: the
+    shipped platform's), which the clearances of the track build on. Raises PlannerError only
+    if every redraw fails."""
+    radius = _collision_radius(collision_radius_m)
+    error = None
+    for attempt in range(_MAX_REDRAWS):
+        try:
+            return _attempt(int(seed), attempt, distribution, radius)
+        except PlannerError as failure:
+            error = failure
+    raise PlannerError(f"{SCENE_NAME} seed {seed}: no track could be planned in {_MAX_REDRAWS} "
+                       f"draws (last: {error})")
+
+
+def _collision_radius(collision_radius_m: float | None) -> float:
+    if collision_radius_m is not None:
+        return float(collision_radius_m)
+    from mjquad.quad.params import load_platform
+
+    return float(load_platform().collision_radius_m)
+
+
+def cache_dir(distribution: MixedDistribution = MixedDistribution(),
+              collision_radius_m: float | None = None) -> Path:
+    """Where drawn variants are kept: $MJQUAD_CACHE (default ~/.cache/mjquad)/mixed_random/<hash
+    of the distribution, the collision radius and this module's version of the drawing>/."""
+    root = Path(os.environ.get("MJQUAD_CACHE", Path.home() / ".cache" / "mjquad"))
+    radius = _collision_radius(collision_radius_m)
+    key = hashlib.sha256(f"{CACHE_VERSION} {radius!r} {distribution!r}".encode()).hexdigest()[:16]
+    return root / SCENE_NAME / key
+
+
+_OBSTACLE_FIELDS = ("capsule_start_m", "capsule_end_m", "capsule_radius_m", "box_centre_m",
+                    "box_half_m", "box_yaw_rad")
+
+
+def _save_variant(path: Path, variant: MixedVariant) -> None:
+    """Write atomically (mjquad.fileio), so a killed writer leaves no half file."""
+    track, obstacles = variant.track, variant.obstacles
+    ceiling = np.nan if obstacles.ceiling_m is None else obstacles.ceiling_m
+    with atomic_write(path, "wb") as stream:
+        np.savez(stream, **{name: getattr(obstacles, name) for name in _OBSTACLE_FIELDS},
+                 ceiling_m=ceiling, yaw_rad=variant.yaw_rad, density_per_m2=variant.density_per_m2,
+                 gate_waypoints=np.asarray(variant.gate_waypoints, dtype=np.int64),
+                 start=track.start_position, yaw=track.start_yaw_rad,
+                 waypoints=track.waypoint_positions, directions=track.waypoint_directions,
+                 tolerances=track.waypoint_tolerances_m, path=track.guiding_path,
+                 description=track.description)
+
+
+def _load_variant(path: Path, seed: int) -> MixedVariant:
+    stored = read_npz(path, "procedural mixed-world cache file")
+    ceiling = float(stored["ceiling_m"])
+    obstacles = TrackObstacles(*(stored[name] for name in _OBSTACLE_FIELDS),
+                               ceiling_m=None if math.isnan(ceiling) else ceiling)
+    track = cached_track(stored, SCENE_NAME, seed)
+    return MixedVariant(seed, obstacles, track, float(stored["yaw_rad"]),
+                        float(stored["density_per_m2"]),
+                        tuple(int(i) for i in stored["gate_waypoints"]))
+
+
+def cached_mixed_variant(seed: int, distribution: MixedDistribution = MixedDistribution(),
+                         collision_radius_m: float | None = None) -> MixedVariant:
+    """sample_mixed_variant through the cache (cache_dir): drawn once per seed and machine. An
+    unreadable cache file is drawn again; an unwritable cache folder only costs the caching."""
+    radius = _collision_radius(collision_radius_m)
+    path = cache_dir(distribution, radius) / f"{int(seed)}.npz"
+    if path.is_file():
+        try:
+            return _load_variant(path, int(seed))
+        except (OSError, ValueError, KeyError) as error:  # damaged or foreign: draw it again
+            warnings.warn(f"{path}: {error}; drawing the variant again", UnreadableCacheWarning,
+                          stacklevel=2)
+    variant = sample_mixed_variant(seed, distribution, radius)
+    try:
+        _save_variant(path, variant)
+    except OSError:
+        pass
+    return variant
+
+
+def sample_mixed_variants(seeds, distribution: MixedDistribution = MixedDistribution(),
+                          processes: int | None = None,
+                          collision_radius_m: float | None = None) -> list[MixedVariant]:
+    """The variants of several seeds, in order, through the cache (cached_mixed_variant).
+
+    processes: worker processes for the seeds not cached yet (None or 1: this process); they
+    are spawned, as in mjquad.scene.random_forest.sample_forest_variants (guard the script's
+    top level with `if __name__ == "__main__":`)."""
+    seeds = [int(seed) for seed in seeds]
+    radius = _collision_radius(collision_radius_m)
+    folder = cache_dir(distribution, radius)
+    missing = [seed for seed in seeds if not (folder / f"{seed}.npz").is_file()]
+    workers = 1 if processes is None else int(processes)
+    if workers > 1 and len(missing) >= _POOL_MIN_SEEDS:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            list(pool.map(cached_mixed_variant, missing, [distribution] * len(missing),
+                          [radius] * len(missing),
+                          chunksize=max(1, len(missing) // (4 * workers))))
+    return [cached_mixed_variant(seed, distribution, radius) for seed in seeds]
+
+
+def patch_scene(distribution: MixedDistribution = MixedDistribution(),
+                name: str = SCENE_NAME) -> SceneDescription:
+    """The scene every variant shares: the ground plane and the flight volume (a square that
+    holds the patch turned by any yaw), no obstacles (they are per variant, in the task).
+    models/scenes/mixed_random.xml is this scene."""
+    d = distribution
+    return SceneDescription(
+        name=name, geoms=(ground_plane(d.world_half_m + 5, d.world_half_m + 5),),
+        flight_bounds_lo=tuple(d.bounds_lo), flight_bounds_hi=tuple(d.bounds_hi),
+        sdf_resolution_m=0.25,
+        comment=("the shared ground of mjquad.scene.random_mixed variants; their obstacles "
+                 f"are drawn per variant from {d}"))

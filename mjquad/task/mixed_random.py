@@ -1,0 +1,64 @@
+"""The world of MjQuad-MixedRandom: a bank of procedural mixed-world variants, one per seed.
+
+Each variant (mjquad.scene.random_mixed) is a track of the bank with its own obstacles (leaning
+trunks, boxes, an optional ceiling: TaskContext.trunks holds an
+mjquad.task.mixed_obstacles.ObstacleSet), so an environment that draws a track at a reset also
+draws a world, turned by its own yaw. The variants share the scene models/scenes/mixed_random.xml
+(the ground and a flight volume that holds the patch turned by any yaw).
+
+The track clearances build on the platform's collision radius, so variants are drawn for the
+world's platform and cached per machine and radius (mjquad.scene.random_mixed.cache_dir).
+
+Seeds: training uses seeds first_seed .. first_seed + num_variants - 1 (default 0 .. 1023);
+evaluation on unseen worlds uses seeds from HELD_OUT_FIRST_SEED on, which no training bank of
+fewer than HELD_OUT_FIRST_SEED variants reaches.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+from mjquad.quad.params import Platform, load_platform
+from mjquad.scene import load_scene
+from mjquad.scene.random_mixed import (
+    SCENE_NAME,
+    MixedDistribution,
+    MixedVariant,
+    sample_mixed_variants,
+)
+from mjquad.task.config import TaskConfig
+from mjquad.task.mixed_obstacles import ObstacleSet, obstacle_set
+from mjquad.task.world import TaskWorld, build_task_world
+
+DEFAULT_NUM_VARIANTS = 1024
+HELD_OUT_FIRST_SEED = 1_000_000
+
+
+def variant_obstacles(variants: Sequence[MixedVariant],
+                      distribution: MixedDistribution = MixedDistribution()) -> ObstacleSet:
+    """The variants' obstacles stacked in order, padded to the distribution's bounds."""
+    return obstacle_set([v.obstacles for v in variants], distribution.max_capsules,
+                        distribution.max_boxes)
+
+
+def variants_world(variants: Sequence[MixedVariant], config: TaskConfig | None = None,
+                   platform: Platform | None = None,
+                   distribution: MixedDistribution = MixedDistribution()) -> TaskWorld:
+    """A world whose tracks are the given variants, in order."""
+    return build_task_world(load_scene(SCENE_NAME), [v.track for v in variants], config,
+                            platform, trunks=variant_obstacles(variants, distribution))
+
+
+def random_mixed_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int = 0,
+                       config: TaskConfig | None = None, platform: Platform | None = None,
+                       distribution: MixedDistribution = MixedDistribution(),
+                       processes: int | None = None) -> TaskWorld:
+    """A world of the variants of seeds first_seed .. first_seed + num_variants - 1, drawn with
+    the platform's collision radius."""
+    if num_variants < 1:
+        raise ValueError(f"num_variants must be >= 1, got {num_variants}")
+    platform = platform if platform is not None else load_platform()
+    seeds = range(int(first_seed), int(first_seed) + int(num_variants))
+    variants = sample_mixed_variants(seeds, distribution, processes,
+                                     platform.collision_radius_m)
+    return variants_world(variants, config, platform, distribution)
