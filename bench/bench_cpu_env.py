@@ -60,7 +60,7 @@ def _world(args):
     """None (forest_0) or the procedural forests' world of --forest-random N variants."""
     if not args.forest_random:
         return None
-    from mjquad.task.forest_random import random_forest_world
+    from mjquad.world.forest_random import random_forest_world
 
     return random_forest_world(args.forest_random)
 

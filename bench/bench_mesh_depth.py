@@ -91,7 +91,7 @@ def main():
     os.environ["MJQUAD_USER_DIR"] = str(folder / "user")
     from mjquad.backends.mjx import MjxQuadEnv, make_env
     from mjquad.scene.obj_import import import_obj
-    from mjquad.track import load_track
+    from mjquad.world.tracks import load_track
 
     triangles = forest_as_obj(folder / "forest_mesh.obj", args.sections)
     start = time.perf_counter()

@@ -6,7 +6,7 @@
                     [--out DIR]
   mjquad render  --policy P --track T -o flight.mp4 [--plot traj.png]
   mjquad demo    [--out DIR]
-  mjquad train   ...   (the trainer, mjquad_train.cli)
+  mjquad train   ...   (the trainer, mjquad_train.cli, through an entry point)
   mjquad view    --policy P --track T             (a live window; needs a display)
   mjquad export  --onnx P.npz -o policy.onnx
 
@@ -260,18 +260,25 @@ def run_export(args) -> int:
     return 0
 
 
-def _add_train(subparsers) -> None:
-    parser = subparsers.add_parser("train", help="train a policy (JAX PPO on MJX or SB3 PPO)",
-                                   add_help=True)
-    try:
-        import mjquad_train.cli as trainer_cli
-    except ModuleNotFoundError as error:
-        message = (f"the trainer is not installed ({error}); reinstall mjquad from a checkout "
-                   "(`pip install -e .`) to get mjquad_train")
+# Subcommands that other installed packages add (the trainer adds `train`): the group's entry
+# points are functions f(subparsers). The package never imports the trainer itself (the layering
+# contract in pyproject.toml).
+COMMAND_ENTRY_POINTS = "mjquad.subcommands"
+
+
+def _add_installed_commands(subparsers) -> None:
+    from importlib.metadata import entry_points
+
+    added = set()
+    for entry_point in entry_points(group=COMMAND_ENTRY_POINTS):
+        entry_point.load()(subparsers)
+        added.add(entry_point.name)
+    if "train" not in added:
+        parser = subparsers.add_parser("train", help="train a policy (the trainer is not installed)")
+        message = ("the trainer is not installed (no 'train' entry point in the group "
+                   f"{COMMAND_ENTRY_POINTS}); reinstall mjquad from a checkout (`pip install -e .`) "
+                   "to get mjquad_train")
         parser.set_defaults(func=lambda args: _fail(message))
-        return
-    trainer_cli.add_arguments(parser)
-    parser.set_defaults(func=trainer_cli.run)
 
 
 def _fail(message: str) -> int:
@@ -287,5 +294,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _add_render(subparsers)
     _add_view(subparsers)
     _add_demo(subparsers)
-    _add_train(subparsers)
+    _add_installed_commands(subparsers)
     _add_export(subparsers)

@@ -25,7 +25,7 @@ from mjquad.evaluation.rollout import FlightLog, fly
 from mjquad.scene.mjcf import CEILING_GROUP
 from mjquad.scene.render import PATH_RGBA, add_polyline, add_waypoint
 from mjquad.task.observation import rotation_matrix_from_quaternion
-from mjquad.track import load_track
+from mjquad.world.tracks import load_track
 
 RAY_HIT_RGBA = np.array([1.0, 0.15, 0.1, 0.5], dtype=np.float32)
 RAY_MISS_RGBA = np.array([0.7, 0.7, 0.7, 0.2], dtype=np.float32)
@@ -201,8 +201,8 @@ def render_forest_variant(pilot, forest_seed: int, output=None, width: int = 480
     from mjquad.scene import load_scene
     from mjquad.scene.families import write_scene
     from mjquad.scene.random_forest import sample_forest_variant, variant_scene
-    from mjquad.task.forest_random import variant_trunks
-    from mjquad.task.world import build_task_world
+    from mjquad.world.forest_random import variant_trunks
+    from mjquad.world.task_world import build_task_world
 
     if int(forest_seed) < 0:  # numpy's seed sequences take no negative entropy
         raise ValueError(f"--forest-seed = {forest_seed}: a variant seed must be >= 0")

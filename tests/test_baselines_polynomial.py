@@ -6,7 +6,7 @@ from mjquad.baselines.polynomial import (PolynomialSettings, is_feasible, plan_p
                                          required_limits)
 from mjquad.evaluation import evaluate
 from mjquad.quad.params import load_platform
-from mjquad.track import load_track
+from mjquad.world.tracks import load_track
 
 
 def test_time_scale_is_the_fastest_feasible_one():

@@ -12,7 +12,7 @@ import mjquad.sdf.grid as grid
 from mjquad.task.config import default_task_config
 from mjquad.task.step import _furthest_visible_point_compiled, visibility_clearance_m
 from mjquad.task.tracks import track_path
-from mjquad.task.world import load_task_world
+from mjquad.world.task_world import load_task_world
 from mjquad.track import geometry
 from mjquad.track.geometry import pad_path, path_arrays
 

@@ -16,7 +16,7 @@ from mjquad.quad.depth import ray_directions_body
 from mjquad.quad.model import build_model, quad_index
 from mjquad.scene.registry import flight_bounds, list_scenes, resolve_scene_path
 from mjquad.task.observation import rotation_matrix_from_quaternion
-from mjquad.task.world import load_task_world
+from mjquad.world.task_world import load_task_world
 
 RANGE_M = 10.0
 

@@ -51,7 +51,7 @@ def test_bit_identical_to_the_numpy_expression_in_and_around_a_grid():
 
 
 def test_bit_identical_on_the_shipped_forest_sdf_and_nan_gives_nan():
-    from mjquad.task.world import load_task_world
+    from mjquad.world.task_world import load_task_world
 
     context = load_task_world(["forest_0"]).context
     rng = np.random.default_rng(2)

@@ -10,12 +10,14 @@ by the tests, so the step compiles once:
   env 3  hover, NaN action at step 3           -> terminated, flagged, auto-reset
 """
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import mjquad  # noqa: F401
-from mjquad.backends.mjx import MjxVectorEnv, make_env, speed_limit_mps
+from mjquad.backends.mjx import MjxVectorEnv, make_env
+from mjquad.task.curriculum import speed_limit_mps
 from mjquad.backends.sb3_vec import SB3VecEnvAdapter
 from mjquad.envs import UnknownEnvIdError, UnknownTrackError, env_ids
 from mjquad.quad.params import load_platform
@@ -138,11 +140,14 @@ def test_speed_limit_follows_training_progress_at_reset(rollout):
     assert steps[TIME_LIMIT_STEPS - 1][4]["speed_limit_mps"][0] == 20.0
 
 
-def test_speed_limit_schedule_matches_the_config():
-    config = default_task_config()
-    for progress in (-0.1, 0.0, 0.3, 0.5, 0.6, 0.625, 0.7, 0.8, 0.875, 1.0, 1.5):
-        assert float(speed_limit_mps(config, jnp.float32(progress))) == pytest.approx(
-            config.speed_limit_mps(progress))
+def test_speed_limit_of_a_traced_progress():
+    # MJX looks v_max up from a float32 progress inside jit: the schedule's steps must fall at
+    # the same starts as on the CPU (thesis §4.3 stages: 5 m/s until 0.5, then 7.5 .. 20 m/s).
+    schedule = default_task_config().speed_limit_schedule
+    lookup = jax.jit(lambda progress: speed_limit_mps(schedule, progress, xp=jnp))
+    progress = (-0.1, 0.0, 0.3, 0.4999, 0.5, 0.6, 0.625, 0.7, 0.8, 0.875, 1.0, 1.5)
+    assert [float(lookup(jnp.float32(p))) for p in progress] == [
+        5.0, 5.0, 5.0, 5.0, 7.5, 7.5, 10.0, 10.0, 15.0, 20.0, 20.0, 20.0]
 
 
 def test_sb3_adapter_reports_terminal_observation_and_time_limit(vector_env):

@@ -22,7 +22,7 @@ from mjquad.task.checkpoints import (
 )
 from mjquad.task.observation import pool_depths
 from mjquad.task.tracks import bank_as, build_track_bank
-from mjquad.track import load_track
+from mjquad.world.tracks import load_track
 
 TRACK = "obstacle_course_2"
 ENV_ID = "MjQuad-ObstacleCourse-v0"

@@ -2,7 +2,6 @@
 
 import csv
 
-import numpy as np
 
 import mjquad  # noqa: F401
 from mjquad.cli import main

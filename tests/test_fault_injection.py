@@ -84,7 +84,6 @@ def test_kill_9_during_forced_bakes_never_leaves_an_unreadable_sdf(tmp_path):
     """A process rebakes the scene with --force in a loop; kill -9 at random moments of it."""
     xml = _tiny_scene(tmp_path)
     grid, _ = bake_scene_sdf(xml)
-    sdf_path = tmp_path / "crate.sdf.npz"
     loop = ("import sys\nfrom mjquad.scene.registry import bake_scene_sdf\nprint('ready', flush=True)\n"
             f"while True:\n    bake_scene_sdf({str(xml)!r}, force=True)\n")
     rng = np.random.default_rng(19)
@@ -447,7 +446,8 @@ def test_a_fixed_scene_id_refuses_a_track_of_another_scene():
 
 
 def test_duplicate_waypoints_are_refused(tmp_path):
-    from mjquad.track.schema import TrackError, load_track, read_track_yaml, resolve_track_path
+    from mjquad.track.schema import TrackError, read_track_yaml, resolve_track_path
+    from mjquad.world.tracks import load_track
 
     import yaml
 

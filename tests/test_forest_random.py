@@ -50,7 +50,9 @@ from mjquad.backends.mjx import make_env as make_mjx_env
 from mjquad.backends.mjx_rays import BOUND_MARGIN_M
 from mjquad.backends.mujoco_cpu import MjQuadEnv
 from mjquad.backends.trunk_rays import cast_trunk_rays
-from mjquad.envs import env_ids, make_random_env, make_random_vector_env, random_world
+from mjquad.backends.mujoco_cpu import make_env as make_cpu_env
+from mjquad.backends.mujoco_cpu import make_vector_env as make_cpu_vector_env
+from mjquad.envs import env_ids, get_spec
 from mjquad.evaluation.generalize import (
     GeneralizationRow,
     _row,
@@ -76,7 +78,7 @@ from mjquad.scene.random_forest import (
 from mjquad.sdf.bake import BakeParams, bake_primitives
 from mjquad.task.checkpoints import pick_enabled
 from mjquad.task.config import TaskConfig, default_task_config
-from mjquad.task.forest_random import HELD_OUT_FIRST_SEED, variants_world
+from mjquad.world.forest_random import HELD_OUT_FIRST_SEED, variants_world
 from mjquad.task.obstacles import PADDING_XY_M, trunk_set, trunk_set_as, trunks_sdf
 
 DIST = ForestDistribution()
@@ -369,9 +371,10 @@ def scripted_action(obs, direction):
 def test_cpu_env_over_variants_keeps_a_fixed_checkpoint_store():
     assert "MjQuad-ForestRandom-v0" in env_ids()
     mjquad.envs.register_envs()
-    assert gymnasium.spec("MjQuad-ForestRandom-v0").entry_point == "mjquad.envs:make_random_env"
+    assert gymnasium.spec("MjQuad-ForestRandom-v0").entry_point == "mjquad.backends.mujoco_cpu:make_env"
     # Every pass of a checkpoint would store the state if the store recorded anything.
-    env = make_random_env(num_variants=3, checkpoint_store_probability=1.0)
+    env = make_cpu_env("MjQuad-ForestRandom-v0", num_variants=3,
+                       checkpoint_store_probability=1.0)
     assert env.world.track_names == ("forest_random_0", "forest_random_1", "forest_random_2")
     assert env.world.fixed_checkpoints and env.world.context.trunks.max_trunks == 52
     obs, info = env.reset(seed=0)
@@ -395,7 +398,8 @@ def test_cpu_env_over_variants_keeps_a_fixed_checkpoint_store():
 
 
 def test_vector_env_pins_tracks():
-    env = make_random_vector_env(3, num_variants=3, eval_mode=True, nthread=1)
+    env = make_cpu_vector_env("MjQuad-ForestRandom-v0", 3, num_variants=3, eval_mode=True,
+                              nthread=1)
     bank = env.world.bank
     pins = np.array([2, 0, 1])
     env.runner.pin_tracks(pins)
@@ -509,8 +513,9 @@ def test_parity_observations_rewards_and_terminations(cpu_flight, mjx_replay):
 
 
 def test_random_world_seeds_and_mjx_make_env_refuses_tracks():
-    # The builder behind make_random_env / make_random_vector_env / mjx make_env.
-    world = random_world("ForestRandom", num_variants=2, first_seed=5, time_limit_s=3.0)
+    # The builder behind both backends' make_env and make_vector_env.
+    world = get_spec("MjQuad-ForestRandom-v0").world(num_variants=2, first_seed=5,
+                                                      time_limit_s=3.0)
     assert world.track_names == ("forest_random_5", "forest_random_6")
     assert world.config.time_limit_s == 3.0 and world.bank.num_tracks == 2
     assert world.context.trunks.xy_m.shape == (2, DIST.max_trunks, 2)

@@ -21,7 +21,7 @@ from mjquad.backends.mjx import make_env as make_mjx_env
 from mjquad.backends.mujoco_cpu import MjQuadEnv
 from mjquad.backends.mjx_rays import BOUND_MARGIN_M
 from mjquad.backends.obstacle_rays import BOX_CANDIDATES, CAPSULE_CANDIDATES, cast_obstacle_rays
-from mjquad.envs import env_ids, random_world
+from mjquad.envs import env_ids, get_spec
 from mjquad.quad.depth import ray_directions_body
 from mjquad.quad.model import DepthCameraConfig
 from mjquad.quad.params import load_platform
@@ -30,7 +30,7 @@ from mjquad.sdf.analytic import Primitives
 from mjquad.task.config import default_task_config
 from mjquad.task.mixed_obstacles import (NO_CEILING_M, TrackObstacles, obstacle_set,
                                          obstacle_set_as, obstacles_sdf)
-from mjquad.task.mixed_random import HELD_OUT_FIRST_SEED, variants_world
+from mjquad.world.mixed_random import HELD_OUT_FIRST_SEED, variants_world
 
 DIST = MixedDistribution()
 PLATFORM = load_platform()
@@ -284,7 +284,8 @@ def test_turning_the_world_leaves_the_depth_heading_episode_unchanged(bank):
 
 def test_random_world_and_ids():
     assert "MjQuad-MixedRandom-v0" in env_ids()
-    world = random_world("MixedRandom", num_variants=2, first_seed=3, time_limit_s=3.0)
+    world = get_spec("MjQuad-MixedRandom-v0").world(num_variants=2, first_seed=3,
+                                                     time_limit_s=3.0)
     assert world.track_names == ("mixed_random_3", "mixed_random_4")
     assert world.context.trunks.capsule_radius_m.shape == (2, DIST.max_capsules)
     assert HELD_OUT_FIRST_SEED == 1_000_000

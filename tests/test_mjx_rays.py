@@ -30,7 +30,7 @@ from mjquad.backends.mjx_rays import (
 )
 from mjquad.backends.static_rays import RayModelError, StaticRayCaster, hittable_geoms
 from mjquad.quad.model import build_model, quad_index
-from mjquad.task.world import load_task_world
+from mjquad.world.task_world import load_task_world
 from mjquad.track import list_tracks
 
 MAX_RANGE_M = 10.0

@@ -20,11 +20,10 @@ import mjquad  # noqa: F401  (loads the CTBR plugin)
 from parity import assert_observations_agree, assert_steps_agree, fly_through_first_waypoint, \
     replay_on_mjx
 from mjquad.backends.mjx import make_env as make_mjx_env
-from mjquad.envs import make_env as make_cpu_env
+from mjquad.backends.mujoco_cpu import make_env as make_cpu_env
 from mjquad.quad.params import load_platform
 
 TRACK = "obstacle_course_2"
-SCENE = "obstacle_course"
 ENV_ID = "MjQuad-ObstacleCourse-v0"
 TASK = dict(checkpoint_reset_probability=0.0, randomize_drag=False, d_gp_max_m=4.0)
 SPEED_MPS = 5.0
@@ -33,7 +32,7 @@ MAX_STEPS = 200
 
 @pytest.fixture(scope="module")
 def rollouts():
-    cpu = fly_through_first_waypoint(make_cpu_env(SCENE, track=TRACK, **TASK), SPEED_MPS,
+    cpu = fly_through_first_waypoint(make_cpu_env(ENV_ID, track=TRACK, **TASK), SPEED_MPS,
                                      load_platform(), MAX_STEPS)
     return cpu, replay_on_mjx(make_mjx_env(ENV_ID, track=TRACK, **TASK), cpu["actions"])
 

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mjquad.scene.mjcf import SceneDescription, box, ground_plane, vertical_capsule
-from mjquad.sdf.analytic import (ModelGeomError, Primitives, analytic_sdf_from_model, box_sdf,
+from mjquad.sdf.analytic import (ModelGeomError, analytic_sdf_from_model, box_sdf,
                                  capsule_sdf)
 from mjquad.sdf.bake import BakeParams, SDFMemoryError, bake_primitives, grid_layout
 from mjquad.scene.mjcf import quat_to_matrix, yaw_quat

@@ -122,17 +122,21 @@ def test_windowed_search_keeps_to_the_part_of_the_path_it_is_on():
 def test_a_range_over_the_whole_path_is_the_whole_path_search(points, query, fraction):
     path = geometry.path_arrays(points)
     length = float(path.cum_len[-1])
-    whole = geometry.closest_point_on_path(path, query)
-    windowed = geometry.closest_point_on_path(path, query, np,
-                                              (-fraction * length, (1 + fraction) * length))
-    for a, b in zip(whole, windowed):
-        np.testing.assert_allclose(a, b, atol=1e-9)
+    _, _, whole_m = geometry.closest_point_on_path(path, query)
+    point, arclength_m, distance_m = geometry.closest_point_on_path(
+        path, query, np, (-fraction * length, (1 + fraction) * length))
+    # The same distance; the point may be another closest one where two segments tie (the
+    # windowed search rounds t differently: e.g. a query above a vertex, equidistant from the
+    # segments on both sides), but it is a point of the path at its arclength, that far away.
+    np.testing.assert_allclose(distance_m, whole_m, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(point - query), whole_m, atol=1e-9)
+    np.testing.assert_allclose(point, geometry.point_at_arclength(path, arclength_m), atol=1e-9)
 
 
 def test_racing_0_progress_follows_the_flight_where_the_path_passes_itself():
     """racing_0's last leg runs 0.8 m beside its second: a search over the whole path puts
     flights along the second leg at the path's end; tracking the previous arclength does not."""
-    from mjquad.track.schema import load_track
+    from mjquad.world.tracks import load_track
 
     path = geometry.path_arrays(np.asarray(load_track("racing_0").guiding_path, float))
     s_true = np.arange(0.0, float(path.cum_len[-1]), 0.05)

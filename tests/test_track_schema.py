@@ -8,10 +8,11 @@ import yaml
 
 from mjquad.cli import main
 from mjquad.track import geometry
-from mjquad.track.schema import (TrackError, list_tracks, load_track, parse_track_file,
+from mjquad.track.schema import (TrackError, list_tracks, parse_track_file,
                                  track_from_dict)
 from mjquad.track.store import replace_guiding_path
-from mjquad.track.validate import collision_radius_m, scene_for_track
+from mjquad.world.tracks import load_track, scene_for_track
+from mjquad.quad.params import load_platform
 from mjquad.track.planner import segment_distances
 
 VALID = """\
@@ -132,7 +133,7 @@ def test_store_replaces_only_the_guiding_path_block():
 def test_load_plans_a_missing_path_and_plan_command_stores_it(tmp_path):
     path = write(tmp_path, VALID)
     track = load_track(path)
-    radius = collision_radius_m()
+    radius = load_platform().collision_radius_m
     scene = scene_for_track(track)
     assert segment_distances(scene.sdf, track.guiding_path[:-1], track.guiding_path[1:], 0.02).min() >= radius - 0.01
     assert main(["track", "plan", str(path)]) == 0
@@ -182,4 +183,4 @@ def test_shipped_track_loads_validates_and_has_a_stored_path(name):
     assert parse_track_file(name).has_guiding_path
     scene = scene_for_track(track)
     closest = segment_distances(scene.sdf, track.guiding_path[:-1], track.guiding_path[1:], 0.05)
-    assert closest.min() >= collision_radius_m()
+    assert closest.min() >= load_platform().collision_radius_m

@@ -1,12 +1,10 @@
 """Checkpoints: exact round trip, clear errors for damage and mismatch, kill-and-resume of a real run."""
 
 import csv
-import os
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import jax
 import numpy as np

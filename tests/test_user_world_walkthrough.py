@@ -7,9 +7,9 @@ import pytest
 import yaml
 
 from mjquad.cli import main as mjquad_main
-from mjquad.track import load_track
+from mjquad.quad.params import load_platform
 from mjquad.track.planner import segment_distances
-from mjquad.track.validate import collision_radius_m, scene_for_track
+from mjquad.world.tracks import load_track, scene_for_track
 from mjquad_train.cli import main as train_main
 from user_world import write_hall
 
@@ -59,7 +59,7 @@ def test_bring_your_own_world(tmp_path, monkeypatch, capsys):
     assert track.file == user / "tracks" / "hall_0.yaml"
     closest = segment_distances(scene_for_track(track).sdf, track.guiding_path[:-1],
                                 track.guiding_path[1:], 0.02).min()
-    assert closest >= collision_radius_m() + 0.2 - 0.01
+    assert closest >= load_platform().collision_radius_m + 0.2 - 0.01
 
     runs = tmp_path / "runs"
     assert train_main(["--trainer", "sb3", "--env", "MjQuad-Forest-v0", "--tracks", "hall_0",

@@ -56,6 +56,13 @@ class ConfigError(ValueError):
     """A config file or override names an unknown field or gives a value of the wrong type."""
 
 
+def add_subcommand(subparsers) -> None:
+    """Add `mjquad train` to the mjquad command (the entry point mjquad.subcommands: train)."""
+    parser = subparsers.add_parser("train", help="train a policy (JAX PPO on MJX or SB3 PPO)")
+    add_arguments(parser)
+    parser.set_defaults(func=run)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of `mjquad train`."""
     parser.add_argument("--trainer", choices=TRAINERS, default="jax",

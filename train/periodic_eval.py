@@ -35,19 +35,14 @@ TRUNCATING_OUTCOMES = ("timeout", "stopped")
 
 
 def evaluation_track(env_id: str) -> str | None:
-    """The track an evaluation of `env_id` flies: the ID's default track (<scene>_0), the first
-    eval-enabled track of a multi-track ID, or None for IDs without a track (the toy task)."""
-    from mjquad.envs import MULTI_TRACK_PREFIX, SCENES, env_ids, parse_env_id
-    from mjquad.track import list_tracks
+    """The track an evaluation of `env_id` flies (EnvSpec.evaluation_track: <scene>_0 or the
+    first eval-enabled track of a multi-track ID), or None for IDs without one (the toy task,
+    the procedural families)."""
+    from mjquad.world.specs import SPECS
 
-    if env_id == TOY_ENV_ID or env_id not in env_ids():
+    if env_id == TOY_ENV_ID or env_id not in SPECS:
         return None
-    family, _ = parse_env_id(env_id)
-    if family in MULTI_TRACK_PREFIX:
-        scene, prefix = MULTI_TRACK_PREFIX[family]
-        names = [name for name in list_tracks(scene, eval=True) if name.startswith(prefix)]
-        return names[0] if names else None
-    return f"{SCENES[family]}_0"
+    return SPECS[env_id].evaluation_track()
 
 
 def telemetry_columns(reward_terms) -> list[str]:
@@ -136,7 +131,7 @@ class EpisodeFlier:
     flights (rebuilt only when a policy asks for another task config)."""
 
     def __init__(self, track: str, seed: int = 0):
-        from mjquad.track import load_track
+        from mjquad.world.tracks import load_track
 
         self.track_name = track
         self.track = load_track(track)

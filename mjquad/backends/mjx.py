@@ -39,8 +39,9 @@ and the actions only.
 Gymnasium SAME_STEP autoreset convention; `make_sb3_vec_env` puts it behind Stable-Baselines3's
 VecEnv (mjquad.backends.sb3_vec.SB3VecEnvAdapter).
 
-IDs (`make_env(env_id, track=..., tracks=..., config=..., **task_overrides)`): the same as the
-Gymnasium IDs of mjquad.envs, whose docstring holds their version history.
+IDs (`make_env(env_id_or_spec, track=..., tracks=..., config=..., **task_overrides)`): the env
+specs of mjquad.world.specs, the same as the Gymnasium IDs (mjquad.envs holds their version
+history).
 """
 
 from __future__ import annotations
@@ -56,8 +57,6 @@ import numpy as np
 from gymnasium import spaces
 from mujoco import mjx
 
-from mjquad.envs import (MULTI_TRACK_PREFIX, RANDOM_FAMILIES, SCENES, UnknownEnvIdError,
-                         parse_env_id, random_world, resolve_tracks)
 from mjquad.quad.controller import normalized_to_ctbr
 from mjquad.quad.model import quad_index
 from mjquad.backends.mjx_rays import (
@@ -90,7 +89,8 @@ from mjquad.task.checkpoints import (
     initial_checkpoint_store,
     sample_episode_starts,
 )
-from mjquad.task.config import TaskConfig, versioned_task_config
+from mjquad.task.config import TaskConfig
+from mjquad.task.curriculum import speed_limit_mps
 from mjquad.task.mixed_obstacles import ObstacleSet
 from mjquad.task.observation import (
     NUM_RAYS,
@@ -99,19 +99,15 @@ from mjquad.task.observation import (
     rotation_matrix_from_quaternion,
     yaw_quaternion,
 )
-from mjquad.task.reward import REWARD_TERMS
 from mjquad.task.dynamics_randomization import NUM_UNIFORMS, draw_dynamics
 from mjquad.task.latency import delayed_actions, initial_action_buffer
 from mjquad.task.sensors import SensorDraws, sense
-from mjquad.task.step import PhysicsState, TaskState, begin_episodes, context_as, task_step
-from mjquad.task.world import TaskWorld, load_task_world, world_model
-from mjquad.track import list_tracks
+from mjquad.task.step import (PhysicsState, TaskState, begin_episodes, context_as,
+                              step_metric_names, step_metrics, task_step)
+from mjquad.world.specs import get_spec
+from mjquad.world.task_world import TaskWorld, load_task_world, world_model
 
 ACTION_SIZE = 4
-# Per-step values reported in MjxState.metrics besides the scaled reward terms "reward/<term>".
-TERMINATION_METRICS = ("success", "collision", "too_far", "out_of_bounds", "non_finite")
-STEP_METRICS = ("speed_mps", "waypoints_passed", "waypoint_passed", "arclength_m",
-                "distance_to_path_m")
 # Culling of the depth cast (mjquad.backends.mjx_rays): geoms within ray range of the drone, and
 # how many of them the culling dropped (> 0: depth may miss an obstacle; raise the scene's
 # max_candidates). In mesh scenes they add the triangle clusters (of up to 32 triangles, see
@@ -148,15 +144,6 @@ def build_mjx_model(world: TaskWorld) -> mujoco.MjModel:
     return world_model(world, "mjx")
 
 
-def speed_limit_mps(config: TaskConfig, training_progress):
-    """v_max (m/s) of config.speed_limit_schedule at a traced training progress (); the JAX twin
-    of TaskConfig.speed_limit_mps (last entry whose start <= progress)."""
-    starts = jnp.asarray([start for start, _ in config.speed_limit_schedule])
-    values = jnp.asarray([value for _, value in config.speed_limit_schedule])
-    index = jnp.clip(jnp.sum(training_progress >= starts) - 1, 0, len(starts) - 1)
-    return values[index]
-
-
 class MjxQuadEnv:
     """Perception-aware quadrotor flight on one track set, one environment on MJX (functional).
 
@@ -166,7 +153,7 @@ class MjxQuadEnv:
     measured choice (mjx_rays.scene_max_candidates), None for all; world: a TaskWorld to fly
     instead of loading `tracks` (config and platform are then the world's).
 
-    A world with per-track trunks (the procedural forests, mjquad.task.forest_random) casts its
+    A world with per-track trunks (the procedural forests, mjquad.world.forest_random) casts its
     rays with mjquad.backends.trunk_rays against the current track's trunks (the nearest
     TRUNK_CANDIDATES of them) and keeps no checkpoint store in the state: episodes start from
     the track start or from the initial hover states, shared by all environments
@@ -380,7 +367,8 @@ class MjxQuadEnv:
                               checkpoint, start.from_checkpoint)  # (1, 16)
         task, observation = begin_episodes(self.config, self._context, start,
                                            expand_pooled(pooled),
-                                           speed_limit_mps(self.config, train_progress), xp=jnp)
+                                           speed_limit_mps(self.config.speed_limit_schedule,
+                                                           train_progress, xp=jnp), xp=jnp)
         data = self._write_start(start.position_m[0], start.quaternion[0], start.velocity_mps[0],
                                  start.body_rates_radps[0])
         return (data, start.rotor_speeds_radps[0], start.drag_coefficients[0], task,
@@ -447,8 +435,7 @@ class MjxQuadEnv:
             rng, sensor_key = jax.random.split(rng)
             obs, held_depths = self._sense_start(sensor_key, obs)
         zero = jnp.zeros((), jnp.float32)
-        metrics = {f"reward/{name}": zero for name in REWARD_TERMS}
-        metrics.update({name: zero for name in TERMINATION_METRICS + STEP_METRICS + DEPTH_METRICS})
+        metrics = {name: zero for name in step_metric_names() + DEPTH_METRICS}
         metrics["nonfinite_action"] = zero
         info = {
             "terminal_obs": obs,
@@ -532,11 +519,8 @@ class MjxQuadEnv:
         obs = pick(new_obs, result.observation[0])
         task = pick(new_task, result.state)
         nonfinite = jnp.logical_not(finite_action).astype(jnp.float32)
-        metrics = {f"reward/{name}": result.scaled_terms[name][0].astype(jnp.float32)
-                   for name in REWARD_TERMS}
-        metrics.update({name: getattr(termination, name)[0].astype(jnp.float32)
-                        for name in TERMINATION_METRICS})
-        metrics.update({name: result.info[name][0].astype(jnp.float32) for name in STEP_METRICS})
+        metrics = {name: value[0].astype(jnp.float32)
+                   for name, value in step_metrics(result).items()}
         metrics["nonfinite_action"] = nonfinite
         metrics.update(depth_counts)
         info = dict(state.info)
@@ -575,35 +559,18 @@ class MjxQuadEnv:
         )
 
 
-def _config(config: TaskConfig | None, overrides: dict, version: str) -> TaskConfig:
-    if config is None:
-        return versioned_task_config(version, **overrides)
-    return dataclasses.replace(config, **overrides) if overrides else config
-
-
-def make_env(env_id: str, track=None, tracks=None, config: TaskConfig | None = None,
-             platform=None, num_variants: int | None = None, first_seed: int = 0,
-             processes: int | None = None, **task_overrides) -> MjxQuadEnv:
-    """The functional MJX env of a Gymnasium ID (see mjquad.envs): `track` picks a track of the
-    ID's scene (a name or a .yaml path), `tracks` several; other keywords override TaskConfig
-    fields (e.g. eval_mode=True). MjQuad-ForestMulti-v0 samples the 5 train-enabled
-    forest_gen tracks per reset, or the 2 eval-enabled ones with eval_mode=True.
-    MjQuad-ForestRandom-v0 samples one of num_variants procedural forests (seeds first_seed..;
-    processes: see mjquad.envs.random_world)."""
-    family, version = parse_env_id(env_id)
-    if family in RANDOM_FAMILIES:
-        if track is not None or tracks is not None:
-            raise ValueError(f"{env_id} draws its own tracks; it takes num_variants and "
-                             f"first_seed, not track={track!r} / tracks={tracks!r}")
-        world = random_world(family, num_variants, first_seed, config, processes, version,
-                             **task_overrides)
-        return MjxQuadEnv((), platform=platform, world=world)
-    if family in MULTI_TRACK_PREFIX:
-        scene, prefix = MULTI_TRACK_PREFIX[family]
-        names = [name for name in list_tracks(scene) if name.startswith(prefix)]
-    else:
-        names = resolve_tracks(SCENES[family], track, tracks)
-    return MjxQuadEnv(names, _config(config, task_overrides, version), platform)
+def make_env(env, track=None, tracks=None, config: TaskConfig | None = None, platform=None,
+             num_variants: int | None = None, first_seed: int = 0, processes: int | None = None,
+             **task_overrides) -> MjxQuadEnv:
+    """The functional MJX env of an env spec or its ID (mjquad.world.specs), with the world
+    keywords of mjquad.backends.mujoco_cpu.make_env (EnvSpec.world): `track` picks a track of
+    the ID's scene (a name or a .yaml path), `tracks` several; other keywords override
+    TaskConfig fields (e.g. eval_mode=True). A multi-track ID samples its train-enabled tracks
+    per reset, or the eval-enabled ones with eval_mode=True; a procedural ID samples one of
+    num_variants variants (seeds first_seed..; processes: see EnvSpec.world)."""
+    world = get_spec(env).world(track, tracks, config, platform, num_variants, first_seed,
+                                processes, **task_overrides)
+    return MjxQuadEnv((), world=world)
 
 
 class MjxVectorEnv:

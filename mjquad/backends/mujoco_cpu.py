@@ -61,8 +61,9 @@ from mjquad.task.mixed_obstacles import ObstacleSet
 from mjquad.task.observation import observation_size, rotation_matrix_from_quaternion
 from mjquad.task.reward import REWARD_TERMS
 from mjquad.task.sensors import depth_image, draw_sensor_noise, sense
-from mjquad.task.step import PhysicsState, StepResult, begin_episodes, task_step
-from mjquad.task.world import TaskWorld, load_task_world, world_model
+from mjquad.task.step import PhysicsState, StepResult, begin_episodes, step_metrics, task_step
+from mjquad.world.specs import get_spec
+from mjquad.world.task_world import TaskWorld, load_task_world, world_model
 from mjquad.viewer import LiveViewer, require_display
 
 # MuJoCo warnings that mean the state blew up (MuJoCo then resets the simulation by itself).
@@ -381,12 +382,9 @@ class CpuTaskRunner:
 
     def infos(self, result: StepResult) -> dict:
         """Per-env arrays of every reward term (scaled and unscaled) and every flag."""
-        info = {f"reward/{name}": result.scaled_terms[name] for name in REWARD_TERMS}
+        info = step_metrics(result)
         info.update({f"reward_unscaled/{name}": result.terms[name] for name in REWARD_TERMS})
-        termination = result.termination
-        for name in ("collision", "too_far", "out_of_bounds", "non_finite", "success"):
-            info[name] = getattr(termination, name)
-        info["is_success"] = termination.success
+        info["is_success"] = result.termination.success
         info.update(result.info)
         info["track_id"] = result.state.track_id
         info["from_checkpoint"] = self.from_checkpoint.copy()
@@ -418,7 +416,7 @@ class MjQuadEnv(gymnasium.Env):
     render_camera: "chase" (behind and above the drone) or "onboard" (the depth camera's view);
     render_width/height: pixels; world: a TaskWorld to fly instead of loading
     `tracks` (config and platform are then the world's), e.g. procedural forests
-    (mjquad.task.forest_random).
+    (mjquad.world.forest_random).
     """
 
     # render_fps is 1 / control_dt_s of the config (set per instance): one frame per step.
@@ -625,3 +623,29 @@ class MjQuadVectorEnv(VectorEnv):
             infos["_final_obs"] = mask.copy()
             observations[done] = self.runner.reset(done)
         return observations, rewards, terminated, truncated, infos
+
+
+def make_env(env, track=None, tracks=None, config: TaskConfig | None = None, platform=None,
+             num_variants: int | None = None, first_seed: int = 0, processes: int | None = None,
+             render_mode: str | None = None, render_camera: str = "chase",
+             render_width: int = 640, render_height: int = 480,
+             **task_overrides) -> MjQuadEnv:
+    """One MuJoCo CPU environment of an env spec or its ID (mjquad.world.specs), the entry point
+    Gymnasium calls for every ID. The world keywords (track .. processes, task_overrides) are
+    those of mjquad.backends.mjx.make_env (EnvSpec.world); the render keywords: see MjQuadEnv."""
+    world = get_spec(env).world(track, tracks, config, platform, num_variants, first_seed,
+                                processes, **task_overrides)
+    return MjQuadEnv((), render_mode=render_mode, render_camera=render_camera,
+                     render_width=render_width, render_height=render_height, world=world)
+
+
+def make_vector_env(env, num_envs: int, track=None, tracks=None,
+                    config: TaskConfig | None = None, platform=None,
+                    num_variants: int | None = None, first_seed: int = 0,
+                    processes: int | None = None, nthread: int = 0, render_mode=None,
+                    **task_overrides) -> MjQuadVectorEnv:
+    """`num_envs` batched MuJoCo CPU environments of an env spec or its ID (Gymnasium's vector
+    entry point of every ID); keywords as make_env, nthread: worker threads (0: all CPUs)."""
+    world = get_spec(env).world(track, tracks, config, platform, num_variants, first_seed,
+                                processes, **task_overrides)
+    return MjQuadVectorEnv((), num_envs, nthread=nthread, render_mode=render_mode, world=world)

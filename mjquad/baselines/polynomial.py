@@ -246,7 +246,7 @@ class PolynomialPilot:
         self.platform: Platform | None = None
 
     def start(self, world, track: Track, num_envs: int) -> None:
-        """Plan for the track flown in `world` (a mjquad.task.world.TaskWorld)."""
+        """Plan for the track flown in `world` (a mjquad.world.task_world.TaskWorld)."""
         self.platform = world.platform
         context = world.context
         track_id = np.array([world.track_names.index(track.name)])  # its own obstacles, if any

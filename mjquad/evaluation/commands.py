@@ -73,7 +73,7 @@ def run_speed(args) -> int:
     lost_rows = []
     if args.track is not None and args.policy:
         from mjquad.evaluation import evaluate
-        from mjquad.track import load_track
+        from mjquad.world.tracks import load_track
 
         evaluation = evaluate(args.policy[0], args.track, runs=args.runs)
         waypoints = load_track(args.track).waypoint_positions

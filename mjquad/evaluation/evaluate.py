@@ -9,7 +9,7 @@ from mjquad.evaluation.metrics import EvaluationSummary, RunResult, run_results,
 from mjquad.evaluation.pilots import Pilot, evaluation_config, load_pilot
 from mjquad.evaluation.rollout import FlightLog, fly
 from mjquad.task.config import TaskConfig
-from mjquad.track import load_track
+from mjquad.world.tracks import load_track
 
 
 class OtherTrackWarning(UserWarning):

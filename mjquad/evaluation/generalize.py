@@ -1,7 +1,7 @@
 """Generalization: fly pilots in procedural forests and on tracks they were not trained on.
 
 `evaluate_unseen_forests` draws `num_forests` forest-and-track variants from held-out seeds
-(mjquad.task.forest_random.HELD_OUT_FIRST_SEED on: no training bank of the default size reaches
+(mjquad.world.forest_random.HELD_OUT_FIRST_SEED on: no training bank of the default size reaches
 them) and flies `runs` episodes on each from its start, all forests at once in one CPU vector
 environment whose environment i is pinned to its variant. Every run counts once; the summary's
 `waypoint_count` is the mean count over the forests (they have 2 to 6 waypoints each).
@@ -28,8 +28,8 @@ from mjquad.evaluation.rollout import fly
 from mjquad.quad.params import load_platform
 from mjquad.scene.random_forest import ForestDistribution, sample_forest_variants
 from mjquad.task.config import TaskConfig, default_task_config
-from mjquad.task import mixed_random
-from mjquad.task.forest_random import HELD_OUT_FIRST_SEED, variants_world
+from mjquad.world import mixed_random
+from mjquad.world.forest_random import HELD_OUT_FIRST_SEED, variants_world
 
 # Procedural families a pilot can be flown in (mjquad generalize --family): their scene name
 # (the label of the evaluation set). Both keep seeds from HELD_OUT_FIRST_SEED on out of training.

@@ -22,11 +22,11 @@ import numpy as np
 from mjquad.quad.controller import rotor_thrust
 from mjquad.task.step import context_sdf
 from mjquad.task.reward import REWARD_TERMS
+from mjquad.task.termination import END_REASONS
 
 # Why a run ended, in the order the termination flags are checked.
 # "timeout": the task's time limit; "stopped": the caller's max_steps (e.g. a short video).
-OUTCOMES = ("success", "collision", "too_far", "out_of_bounds", "non_finite", "timeout",
-            "stopped")
+OUTCOMES = END_REASONS + ("timeout", "stopped")
 
 
 @dataclass

@@ -157,7 +157,7 @@ def _render(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
     track = None
     if args.track:
-        from mjquad.track import load_track  # imported here: rendering a bare scene needs no track
+        from mjquad.world.tracks import load_track  # imported here: rendering a bare scene needs no track
 
         track = load_track(args.track)
     camera = overview_camera(scene.flight_bounds_lo, scene.flight_bounds_hi, args.azimuth,

@@ -260,13 +260,11 @@ class TaskConfig:
 
     def speed_limit_mps(self, training_progress: float | None = None) -> float:
         """v_max (m/s) of the schedule at `training_progress` (default: the config's; 1 in eval)."""
+        from mjquad.task.curriculum import speed_limit_mps
+
         if training_progress is None:
             training_progress = 1.0 if self.eval_mode else self.training_progress
-        v_max = self.speed_limit_schedule[0][1]
-        for start, value in self.speed_limit_schedule:
-            if training_progress >= start:
-                v_max = value
-        return float(v_max)
+        return float(speed_limit_mps(self.speed_limit_schedule, training_progress))
 
 
 # Task versions of the env IDs (MjQuad-<Family>-<version>): the fields each changes from the

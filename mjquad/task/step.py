@@ -32,7 +32,7 @@ from mjquad.task.observation import (
     rotation_matrix_from_quaternion,
 )
 from mjquad.task.reward import REWARD_TERMS, reward_terms, scale_terms
-from mjquad.task.termination import Termination, state_is_finite, termination_flags
+from mjquad.task.termination import END_REASONS, Termination, state_is_finite, termination_flags
 from mjquad.task.tracks import TrackBank, track_path
 from mjquad.track.geometry import closest_point_on_path, furthest_visible_point, waypoint_crossing
 
@@ -350,6 +350,26 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
                       info)
 
 
+# Values of StepResult.info that both backends report per step besides the reward terms and the
+# end reasons (the CPU env's infos, the MJX state's metrics).
+STEP_METRICS = ("speed_mps", "waypoints_passed", "waypoint_passed", "arclength_m",
+                "distance_to_path_m")
+
+
+def step_metric_names() -> tuple:
+    """Names of step_metrics' entries, in order."""
+    return (tuple(f"reward/{name}" for name in REWARD_TERMS) + END_REASONS + STEP_METRICS)
+
+
+def step_metrics(result: StepResult) -> dict:
+    """The per-step values both backends report, one array (N,) each: the scaled reward terms
+    ("reward/<term>"), the end-reason flags (termination.END_REASONS) and STEP_METRICS."""
+    metrics = {f"reward/{name}": result.scaled_terms[name] for name in REWARD_TERMS}
+    metrics.update({name: getattr(result.termination, name) for name in END_REASONS})
+    metrics.update({name: result.info[name] for name in STEP_METRICS})
+    return metrics
+
+
 __all__ = [
     "PhysicsState",
     "TaskState",
@@ -358,6 +378,9 @@ __all__ = [
     "context_as",
     "begin_episodes",
     "task_step",
+    "step_metrics",
+    "step_metric_names",
+    "STEP_METRICS",
     "visibility_clearance_m",
     "REWARD_TERMS",
 ]

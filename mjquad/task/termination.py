@@ -15,6 +15,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+# The flags that say why an episode ended, in the order reports list them (every Termination
+# field but the derived crashed / terminated / truncated).
+END_REASONS = ("success", "collision", "too_far", "out_of_bounds", "non_finite")
+
 
 class Termination(NamedTuple):
     """Per-environment end-of-episode flags, each bool (...,)."""

@@ -7,11 +7,13 @@ import time
 
 import numpy as np
 
+from mjquad.quad.params import load_platform
 from mjquad.track import geometry
 from mjquad.track.planner import PlannerSettings, segment_distances
-from mjquad.track.schema import TrackError, list_tracks, load_track, parse_track_file
+from mjquad.track.schema import TrackError, list_tracks, parse_track_file
 from mjquad.track.store import write_guiding_path
 from mjquad.track import validate as checks
+from mjquad.world.tracks import load_track, scene_for_track
 
 
 def register(subparsers) -> None:
@@ -62,7 +64,7 @@ def _fmt(vector) -> str:
 
 def _show(args) -> int:
     track = load_track(args.track)
-    scene = checks.scene_for_track(track)
+    scene = scene_for_track(track)
     path = geometry.path_arrays(track.guiding_path)
     clearance = segment_distances(scene.sdf, track.guiding_path[:-1], track.guiding_path[1:],
                                          checks.PATH_CHECK_STEP_M).min()
@@ -84,12 +86,12 @@ def _show(args) -> int:
 def _plan(args) -> int:
     names = args.tracks or list_tracks()
     settings = PlannerSettings(resolution_m=args.resolution)
-    radius_m = checks.collision_radius_m()
+    radius_m = float(load_platform().collision_radius_m)
     failures = 0
     for name in names:
         try:
             track = parse_track_file(name)
-            scene = checks.scene_for_track(track)
+            scene = scene_for_track(track)
             began = time.perf_counter()
             points = checks.plan_track_path(track, scene, radius_m, settings)
             seconds = time.perf_counter() - began

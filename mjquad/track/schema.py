@@ -36,7 +36,7 @@ Format (top-level keys; any other key is an error, to catch typos)::
       - [-10.6, 2.0, 1.5]
 
 Parsing (`track_from_dict`) checks structure and numbers; `validate_track` (mjquad.track.validate)
-checks the track against its scene. `load_track` does both and plans a missing guiding path
+checks the track against its scene. `mjquad.world.tracks.load_track` does both and plans a missing guiding path
 (`mjquad track plan TRACK` stores it in the file instead).
 """
 
@@ -318,24 +318,3 @@ def parse_track_file(name_or_path) -> Track:
     """Read and parse a track file without scene checks or planning."""
     path = resolve_track_path(name_or_path)
     return track_from_dict(read_track_yaml(path), path)
-
-
-def load_track(name_or_path, validate: bool = True) -> Track:
-    """Load a track by name (see list_tracks) or path, planning its guiding path if it has none.
-
-    With validate=True the track is checked against its scene (mjquad.track.validate); raises
-    TrackError naming the file, field and value.
-    """
-    # Imported here: the checks need the scene and planner modules, which import this one.
-    from mjquad.track import validate as checks
-
-    track = parse_track_file(name_or_path)
-    if not (validate or not track.has_guiding_path):
-        return track
-    scene = checks.scene_for_track(track)
-    radius_m = checks.collision_radius_m()
-    if not track.has_guiding_path:
-        track = checks.with_guiding_path(track, checks.planned_path_cached(track, scene, radius_m))
-    if validate:
-        checks.validate_track(track, scene, radius_m)
-    return track

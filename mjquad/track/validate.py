@@ -1,9 +1,9 @@
 """Checks of a track against its scene, and planning of its guiding path.
 
 Collision follows the thesis (§3.5, eq. 3.19): a point collides when SDF(point) < r, with r the
-platform's collision radius (models/platform.yaml). A valid track has
+collision radius of the platform flown (passed in by the caller, mjquad.world.tracks). A valid
+track has
 
-- a scene that exists;
 - its start and every waypoint inside the scene's flight volume and at least r from obstacles;
 - a guiding path whose segments stay at least r from obstacles (sampled every
   `PATH_CHECK_STEP_M`), which passes every waypoint in order (the path crosses the waypoint's
@@ -20,7 +20,6 @@ finds none, the unreachable waypoint is named.
 from __future__ import annotations
 
 import dataclasses
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -51,31 +50,6 @@ def _clearance_text(track: Track, radius_m: float) -> str:
         return f"the collision radius {radius_m} m"
     return (f"the collision radius {radius_m} m + the track's clearance_m {track.clearance_m} m"
             f" = {required_clearance_m(track, radius_m):.3g} m")
-
-
-def collision_radius_m() -> float:
-    """The platform's collision radius (m), from models/platform.yaml."""
-    from mjquad.quad.params import load_platform
-
-    return float(load_platform().collision_radius_m)
-
-
-@lru_cache(maxsize=16)
-def _load_scene_cached(scene: str, mtime_ns: int):
-    from mjquad.scene.registry import load_scene
-
-    return load_scene(scene)
-
-
-def scene_for_track(track: Track):
-    """The track's Scene (cached while its MJCF file is unchanged); TrackError if unknown."""
-    from mjquad.scene.registry import SceneError, resolve_scene_path
-
-    try:
-        xml_path = resolve_scene_path(track.scene)
-    except SceneError as error:
-        raise TrackError(track.file, "scene", track.scene, str(error)) from error
-    return _load_scene_cached(str(xml_path), xml_path.stat().st_mtime_ns)
 
 
 def _inside_bounds(points, lo, hi) -> np.ndarray:
@@ -138,10 +112,9 @@ def check_guiding_path(track: Track, scene, radius_m: float) -> None:
                          f"{MAX_START_OFFSET_M} m allowed")
 
 
-def validate_track(track: Track, scene=None, radius_m: float | None = None) -> None:
-    """Check a parsed track against its scene (module docstring); raises TrackError."""
-    scene = scene or scene_for_track(track)
-    radius_m = collision_radius_m() if radius_m is None else radius_m
+def validate_track(track: Track, scene, radius_m: float) -> None:
+    """Check a parsed track against its scene (a mjquad.scene.Scene, module docstring) for a
+    collision radius r = radius_m; raises TrackError."""
     check_points(track, scene, radius_m)
     if track.has_guiding_path:
         check_guiding_path(track, scene, radius_m)
@@ -171,11 +144,10 @@ def check_waypoint_spacing(track: Track) -> None:
                              "the two cannot be passed one after the other")
 
 
-def plan_track_path(track: Track, scene=None, radius_m: float | None = None,
+def plan_track_path(track: Track, scene, radius_m: float,
                     settings: PlannerSettings | None = None) -> np.ndarray:
-    """Plan a guiding path (P, 3) m for the track; TrackError naming an unreachable waypoint."""
-    scene = scene or scene_for_track(track)
-    radius_m = collision_radius_m() if radius_m is None else radius_m
+    """Plan a guiding path (P, 3) m for the track in `scene` for a collision radius `radius_m`;
+    TrackError naming an unreachable waypoint."""
     check_points(track, scene, radius_m)  # a point in collision is reported as such
     try:
         return plan_guiding_path(

@@ -27,7 +27,7 @@ from mjquad.scene.random_forest import (
 )
 from mjquad.task.config import TaskConfig
 from mjquad.task.obstacles import TrunkSet, trunk_set
-from mjquad.task.world import TaskWorld, build_task_world
+from mjquad.world.task_world import TaskWorld, build_task_world
 
 DEFAULT_NUM_VARIANTS = 1024
 HELD_OUT_FIRST_SEED = 1_000_000

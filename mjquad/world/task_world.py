@@ -20,7 +20,7 @@ from mjquad.task.checkpoints import drag_range
 from mjquad.task.config import TaskConfig, default_task_config
 from mjquad.task.step import TaskContext
 from mjquad.task.tracks import TrackBank, TrackBankError, build_track_bank
-from mjquad.track import load_track
+from mjquad.world.tracks import load_track
 
 
 @dataclass(frozen=True, eq=False)
