@@ -15,7 +15,8 @@ from mjquad.task.checkpoints import (
     sample_episode_starts,
 )
 from mjquad.task.tracks import TrackBankError, build_track_bank
-from mjquad.track import list_tracks, load_track
+from mjquad.track import list_tracks
+from mjquad.world.tracks import load_track
 
 HOVER = 1700.0  # rad/s, any value: it is only copied around
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from mjquad.task.checkpoints import checkpoint_write_mask, checkpoint_writes
 from mjquad.task.observation import DEPTH_GRID_SIZE, DEPTH_POOL_SIZE, POOLED_GRID_SIZE
 
 # Block of each ray of the row-major 12 x 12 grid in the row-major 4 x 4 pooled grid. (144,)
@@ -46,12 +47,9 @@ def record_checkpoint_depths(store_depths_m, track_id, checkpoint_index, store_u
     store_uniform: (N,); allowed: bool (N,). Returns the updated (N, T, C, 16).
     """
     num_tracks, num_checkpoints = store_depths_m.shape[1:3]
-    write = (checkpoint_index >= 0) & (store_uniform < store_probability) & allowed  # (N,)
-    mask = (
-        write[:, None, None]
-        & (jnp.arange(num_tracks)[None, :, None] == track_id[:, None, None])
-        & (jnp.arange(num_checkpoints)[None, None, :] == checkpoint_index[:, None, None])
-    )  # (N, T, C)
+    write = checkpoint_writes(checkpoint_index, store_uniform, store_probability, allowed)
+    mask = checkpoint_write_mask(write, track_id, checkpoint_index, num_tracks, num_checkpoints,
+                                 jnp)
     return jnp.where(mask[..., None], pooled_m[:, None, None, :], store_depths_m)
 
 

@@ -99,6 +99,23 @@ def passed_checkpoint(bank: TrackBank, track_id, prev_arclength_m, arclength_m, 
     return xp.where(valid, index_now, -1)
 
 
+def checkpoint_writes(checkpoint_index, store_uniform, store_probability: float, allowed):
+    """Where a step stores its state (N,) bool: a checkpoint was passed (index >= 0), the draw
+    store_uniform (N,) fell below store_probability, and `allowed` (e.g. not crashed)."""
+    return (checkpoint_index >= 0) & (store_uniform < store_probability) & allowed
+
+
+def checkpoint_write_mask(write, track_id, checkpoint_index, num_tracks: int,
+                          num_checkpoints: int, xp=np):
+    """The store rows a step writes, (N, T, C) bool: row [env, track_id, checkpoint_index] where
+    `write` (N,). A masked write over the rows keeps a jitted, vmapped step free of scatters."""
+    return (
+        write[:, None, None]
+        & (xp.arange(num_tracks)[None, :, None] == track_id[:, None, None])
+        & (xp.arange(num_checkpoints)[None, None, :] == checkpoint_index[:, None, None])
+    )
+
+
 def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store_uniform,
                        store_probability: float, allowed, position_m, quaternion, velocity_mps,
                        body_rates_radps, rotor_speeds_radps, next_waypoint, xp=np,
@@ -114,7 +131,7 @@ def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store
     of checkpoint 0 keeps its value where nothing is stored), so a step costs O(N) rather than the
     size of the store; with JAX it is a masked write over the store, which jits and vmaps.
     """
-    write = (checkpoint_index >= 0) & (store_uniform < store_probability) & allowed  # (N,)
+    write = checkpoint_writes(checkpoint_index, store_uniform, store_probability, allowed)
     if xp is np:
         rows = (np.arange(write.shape[0]), track_id, np.maximum(checkpoint_index, 0))
 
@@ -127,14 +144,10 @@ def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store
     else:
         if in_place:
             raise ValueError(f"record_checkpoints: in_place=True needs NumPy arrays, got xp={xp}")
-        # Under vmap each call holds one environment's store: a masked write over its (T, C)
-        # rows keeps the jitted step free of scatters.
+        # Under vmap each call holds one environment's store.
         num_tracks, num_checkpoints = store.next_waypoint.shape[1:]
-        mask = (
-            write[:, None, None]
-            & (xp.arange(num_tracks)[None, :, None] == track_id[:, None, None])
-            & (xp.arange(num_checkpoints)[None, None, :] == checkpoint_index[:, None, None])
-        )  # (N, T, C)
+        mask = checkpoint_write_mask(write, track_id, checkpoint_index, num_tracks,
+                                     num_checkpoints, xp)
 
         def put(stored, current):
             flag = mask.reshape(mask.shape + (1,) * (stored.ndim - 3))
