@@ -2,6 +2,7 @@
 row per axis and value, and its zero point is exactly a plain `evaluate` of the same runs."""
 
 import csv
+import math
 
 import pytest
 
@@ -20,6 +21,10 @@ def test_tiny_grid_table_and_zero_point_equals_plain_evaluate(tmp_path, capsys):
     assert [row["axis"] for row in rows] == [name for name in AXIS_NAMES for _ in range(2)]
     assert [float(row["value"]) for row in rows] == [v for axis in AXES for v in (0.0, axis.max_value)]
     assert [row["field_value"] for row in rows[2:4]] == ["0", "4"]  # latency 40 ms: 4 steps
+    by_axis = {row["axis"]: row for row in rows[1::2]}  # each axis's largest value
+    assert by_axis["depth_period"]["field_value"] == "25.0"  # held 40 ms: renewed at 25 Hz
+    assert by_axis["attitude_noise"]["field_value"] == repr(math.radians(6.0))
+    assert by_axis["inertia"]["field_value"] == "0.5"
     table = (tmp_path / "robustness.md").read_text().splitlines()
     assert len(table) == 2 + 2 * len(AXES) and table[0].startswith("| axis | value | success")
     assert (tmp_path / "robustness.png").stat().st_size > 10_000
@@ -38,6 +43,7 @@ def test_bad_axis_and_points_are_one_line_errors(capsys):
     assert main(["robustness", "--policy", POLICY, "--track", TRACK, "--axes", "mass,gusts"]) == 2
     assert capsys.readouterr().err.strip() == (
         "mjquad robustness: --axes = 'mass,gusts': unknown axis gusts; known: "
-        "mass, latency, depth_noise, velocity_noise, wind")
+        "mass, latency, depth_noise, velocity_noise, wind, inertia, thrust_coeff, motor_tau, "
+        "depth_dropout, depth_period, attitude_noise")
     with pytest.raises(ValueError, match=r"^points must be >= 2 \(0 and the largest value\), got 1$"):
         axis_values(AXES[0], 1)

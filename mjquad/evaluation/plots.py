@@ -151,8 +151,13 @@ def robustness_figure(rows, output_path) -> Path:
     """Success rate, mean speed and min clearance against the perturbation, one panel per axis
     of `rows` (mjquad.evaluation.robustness.robustness_rows)."""
     axes_names = list(dict.fromkeys(row["axis"] for row in rows))
-    figure, panels = plt.subplots(1, len(axes_names), figsize=(4 * len(axes_names), 3.6),
-                                  squeeze=False)
+    columns = min(len(axes_names), 4)  # rows of four panels: eleven axes in one row are unreadable
+    lines = -(-len(axes_names) // columns)
+    figure, grid = plt.subplots(lines, columns, figsize=(4 * columns, 3.6 * lines),
+                                squeeze=False)
+    for unused in grid.flat[len(axes_names):]:
+        unused.set_visible(False)
+    panels = grid.reshape(1, -1)
     for panel, name in zip(panels[0], axes_names):
         chosen = [row for row in rows if row["axis"] == name]
         values = [row["value"] for row in chosen]

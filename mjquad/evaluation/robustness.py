@@ -8,6 +8,7 @@ the CPU. The zero point is the same task for every axis, so it is flown once.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,16 +30,36 @@ class Axis:
     to_field: object = float
 
 
+CONTROL_DT_MS = 10.0  # one control step of the task (TaskConfig.control_dt_s)
+
+
 def _latency_steps(ms: float) -> int:
-    return int(round(ms / 10.0))  # control steps of the default 10 ms
+    return int(round(ms / CONTROL_DT_MS))
+
+
+def _depth_rate_hz(period_ms: float):
+    """The depth rate that renews the grid every `period_ms` (rounded to whole control steps,
+    so that the rate divides the control rate); None (every step) at one step or less."""
+    steps = int(round(period_ms / CONTROL_DT_MS))
+    return None if steps <= 1 else 1000.0 / (CONTROL_DT_MS * steps)
+
+
+def _fraction(percent: float) -> float:
+    return percent / 100.0
 
 
 AXES = (
-    Axis("mass", "mass_randomization_fraction", "% (±)", 30.0, lambda percent: percent / 100.0),
+    Axis("mass", "mass_randomization_fraction", "% (±)", 30.0, _fraction),
     Axis("latency", "control_latency_max_steps", "ms (max)", 40.0, _latency_steps),
-    Axis("depth_noise", "depth_noise_std_fraction", "% std", 10.0, lambda percent: percent / 100.0),
+    Axis("depth_noise", "depth_noise_std_fraction", "% std", 10.0, _fraction),
     Axis("velocity_noise", "velocity_noise_std_mps", "m/s std", 0.5),
     Axis("wind", "wind_force_max_n", "N (max)", 1.5),
+    Axis("inertia", "inertia_randomization_fraction", "% (±)", 50.0, _fraction),
+    Axis("thrust_coeff", "thrust_coeff_randomization_fraction", "% (±)", 20.0, _fraction),
+    Axis("motor_tau", "motor_time_constant_randomization_fraction", "% (±)", 50.0, _fraction),
+    Axis("depth_dropout", "depth_dropout_probability", "% of rays", 20.0, _fraction),
+    Axis("depth_period", "depth_rate_hz", "ms held", 40.0, _depth_rate_hz),
+    Axis("attitude_noise", "attitude_noise_std_rad", "deg std", 6.0, math.radians),
 )
 AXIS_NAMES = tuple(axis.name for axis in AXES)
 COLUMNS = ("axis", "value", "unit", "field", "field_value", "success_rate", "mean_speed_mps",
