@@ -57,8 +57,12 @@ def enabled_track_mask(bank: TrackBank, eval_mode: bool) -> np.ndarray:
 
 def load_task_world(track_names: Sequence[str], config: TaskConfig | None = None,
                     platform: Platform | None = None) -> TaskWorld:
-    """Load tracks (names or paths, one scene), their scene and SDF, and stack the tracks."""
-    tracks = [load_track(name) for name in track_names]
+    """Load tracks (names or paths, one scene), their scene and SDF, and stack the tracks.
+
+    The tracks are planned and validated for `platform` (default models/platform.yaml): its
+    collision radius is the one the world's episodes end on."""
+    platform = platform if platform is not None else load_platform()
+    tracks = [load_track(name, platform) for name in track_names]
     scenes = sorted({str(track.scene) for track in tracks})
     if len(scenes) != 1:
         raise TrackBankError(f"tracks {list(track_names)} must share one scene, got {scenes}")
