@@ -3,8 +3,9 @@ backends, the held-out evaluation.
 
 What is tested and why:
 - generation (mjquad.scene.random_forest): a seed fixes a variant exactly; the track keeps its
-  promised clearances (waypoints and start >= waypoint_clearance_m from every trunk surface,
-  every guiding-path segment >= planner_min_clearance_m from the exact SDF, sampled every 5 cm),
+  promised clearances (waypoints and start >= collision radius + waypoint_margin_m from every
+  trunk surface, every guiding-path segment >= radius + planner_min_margin_m from the exact
+  SDF, sampled every 5 cm),
   the waypoints lie on the path, counts stay within the distribution's ranges;
 - the planner's 2.5-D grid (planning_sdf) equals the exact 3-D bake of the same primitives at
   every voxel at and above the ground, where the planner searches;
@@ -151,10 +152,11 @@ def test_tracks_keep_their_clearances_and_ranges(bank):
                             _distance_to_polyline(track.waypoint_positions, path).max())
         np.testing.assert_allclose(np.linalg.norm(track.waypoint_directions, axis=-1), 1.0,
                                    atol=1e-12)
-    assert worst_waypoint_gap >= DIST.waypoint_clearance_m  # measured 1.0026 (removal rule)
+    radius = PLATFORM.collision_radius_m
+    assert worst_waypoint_gap >= radius + DIST.waypoint_margin_m  # measured 1.0026 (removal rule)
     # Measured 0.408 over the 64 variants; the planner's own check runs on its 0.2 m grid, so
     # allow 1 cm below the promised 0.35 m for the exact SDF between its samples.
-    assert worst_segment_sdf >= DIST.planner_min_clearance_m - 0.01
+    assert worst_segment_sdf >= radius + DIST.planner_min_margin_m - 0.01
     assert worst_on_path < 1e-9  # measured 0: the waypoints are path vertices
     lo, hi = DIST.waypoint_count_range
     assert lo <= min(waypoint_counts) and max(waypoint_counts) <= hi

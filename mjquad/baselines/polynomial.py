@@ -27,7 +27,7 @@ from mjquad.baselines.min_snap import PiecewisePolynomial, TrajectoryPlanningErr
 from mjquad.baselines.se3_controller import Reference, SE3Gains, ctbr_to_normalized, se3_ctbr
 from mjquad.quad.params import Platform
 from mjquad.task.step import context_sdf
-from mjquad.track import Track, geometry
+from mjquad.track import Track, clearances, geometry
 
 HEADING_MIN_SPEED_MPS = 0.5  # below this horizontal speed the heading is held
 
@@ -46,8 +46,9 @@ class PolynomialSettings:
     rate_margin: float = 0.6  # share of the roll/pitch rate limit the plan may use
     check_dt_s: float = 0.005  # sampling step of the feasibility check (unscaled time)
     min_knot_gap_m: float = 0.05  # knots closer than this are merged
-    # Wanted clearance of the plan beyond the collision radius, for tracks without clearance_m.
-    clearance_margin_m: float = 0.05
+    # Wanted clearance of the plan beyond the collision radius, for tracks without clearance_m
+    # (mjquad.track.clearances says why this value).
+    clearance_margin_m: float = clearances.TRAJECTORY_MARGIN_M
     refinements: int = 6  # knot-insertion rounds where the plan comes too close to obstacles
 
 
@@ -210,8 +211,8 @@ def plan_polynomial(track: Track, platform: Platform,
     path = geometry.path_arrays(np.asarray(track.guiding_path, dtype=np.float64))
     arclengths, waypoint_s = knot_arclengths(track, path, settings)
     start_speed = float(np.linalg.norm(track.start_velocity))
-    margin_m = settings.clearance_margin_m if track.clearance_m is None else track.clearance_m
-    clearance_m = platform.collision_radius_m + margin_m
+    clearance_m = clearances.clearance_m(platform.collision_radius_m, track.clearance_m,
+                                         settings.clearance_margin_m)
     for _ in range(settings.refinements + 1):
         knots = knots_at(track, path, arclengths, waypoint_s)
         nominal = minimum_snap(knots, allocate_durations(knots, start_speed, settings),

@@ -4,10 +4,13 @@ A variant is drawn from one integer seed: first the forest's own parameters (tru
 radii, minimum gap between trunks, all uniform in the ranges of `ForestDistribution`), then its
 trunks by dart throwing (mjquad.scene.forest.place_trunks), then a track: a start near the patch's
 -x end and 2-6 waypoints towards its +x end at random lateral offsets and heights, each passed
-along the direction from the previous point. Trunks closer than `waypoint_clearance_m` (surface
-to point) to the start or a waypoint are removed, the way a gate sits in a clearing. Last, the
-guiding path is planned automatically (mjquad.track.planner on the variant's SDF); a seed whose
-track cannot be planned draws again from a derived seed, so every seed yields a variant.
+along the direction from the previous point. Trunks closer than the drone's collision radius plus
+`waypoint_margin_m` (surface to point) to the start or a waypoint are removed, the way a gate
+sits in a clearing. Last, the guiding path is planned automatically (mjquad.track.planner on the
+variant's SDF) with clearances of the collision radius plus `planner_margin_m` (the search) and
+`planner_min_margin_m` (every segment); a seed whose track cannot be planned draws again from a
+derived seed, so every seed yields a variant. The margins are mjquad.track.clearances'; a
+variant is drawn for one collision radius (default: the shipped platform's).
 
 All variants share one patch, so they share the flight volume, and every trunk is a vertical
 capsule from the ground to above the flight ceiling: the obstacles of a variant are fully given
@@ -15,7 +18,8 @@ by trunk centres (x, y) and radii, which the task uses for an exact, analytic SD
 depth rays on both backends (mjquad.task.obstacles, mjquad.backends.trunk_rays).
 
 Drawing a variant takes about 0.13 s on one core (mostly the planner), so drawn variants are kept
-in a per-machine cache (`cache_dir`), one atomic file per seed.
+in a per-machine cache (`cache_dir`, per distribution and collision radius), one atomic file
+per seed.
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ from mjquad.scene.mjcf import SceneDescription, ground_plane, vertical_capsule
 from mjquad.sdf.analytic import Primitives
 from mjquad.sdf.bake import BakeParams, grid_layout
 from mjquad.sdf.grid import SDFGrid
+from mjquad.track import clearances
 from mjquad.track.planner import PlannerError, PlannerSettings, plan_guiding_path
 from mjquad.track.schema import Track
 
@@ -68,9 +73,11 @@ class ForestDistribution:
     lateral_margin_m: float = 2.5  # waypoints keep this from the patch's long sides
     end_margin_m: float = 3.0  # start and last waypoint keep this from the patch's short sides
     waypoint_tolerance_m: float = 1.0
-    waypoint_clearance_m: float = 1.0  # trunk surface to start / waypoint, at least
-    planner_clearance_m: float = 0.6  # clearance the guiding path's search keeps
-    planner_min_clearance_m: float = 0.35  # clearance every guiding-path segment keeps
+    # Beyond the collision radius (mjquad.track.clearances says why these values): trunk surface
+    # to start / waypoint, at least; the guiding path's search; every guiding-path segment.
+    waypoint_margin_m: float = clearances.PROCEDURAL_WAYPOINT_MARGIN_M
+    planner_margin_m: float = clearances.PROCEDURAL_PLANNING_MARGIN_M
+    planner_min_margin_m: float = clearances.PROCEDURAL_PATH_MARGIN_M
     planner_resolution_m: float = 0.2
 
     @property
@@ -156,7 +163,18 @@ def planning_sdf(trunk_xy_m, trunk_radius_m, distribution: ForestDistribution,
                    source_hash=source_hash)
 
 
-def _attempt(seed: int, attempt: int, distribution: ForestDistribution) -> ForestVariant:
+def collision_radius_or_shipped(collision_radius_m: float | None) -> float:
+    """collision_radius_m (m), or the shipped platform's (models/platform.yaml) for None: the
+    default of the generators' functions for a caller without a platform of its own."""
+    if collision_radius_m is not None:
+        return float(collision_radius_m)
+    from mjquad.quad.params import load_platform
+
+    return float(load_platform().collision_radius_m)
+
+
+def _attempt(seed: int, attempt: int, distribution: ForestDistribution,
+             collision_radius_m: float) -> ForestVariant:
     d = distribution
     rng = np.random.default_rng([seed, attempt])
     density = _uniform(rng, d.density_range_per_m2)
@@ -169,14 +187,15 @@ def _attempt(seed: int, attempt: int, distribution: ForestDistribution) -> Fores
     centres, radii = place_trunks(params)
     start, waypoints = draw_track_points(rng, d)
     centres, radii = _clear_points(centres, radii, np.vstack([start, waypoints]),
-                                   d.waypoint_clearance_m)
+                                   collision_radius_m + d.waypoint_margin_m)
     previous = np.vstack([start, waypoints[:-1]])
     directions = waypoints - previous
     directions /= np.linalg.norm(directions, axis=-1, keepdims=True)
     sdf = planning_sdf(centres, radii, d, source_hash=f"{SCENE_NAME}-{seed}-{attempt}")
     path = plan_guiding_path(
-        sdf, start, waypoints, d.planner_clearance_m, directions=directions,
-        min_clearance_m=d.planner_min_clearance_m, bounds_lo=d.bounds_lo + [0, 0, 0.5],
+        sdf, start, waypoints, collision_radius_m + d.planner_margin_m, directions=directions,
+        min_clearance_m=collision_radius_m + d.planner_min_margin_m,
+        bounds_lo=d.bounds_lo + [0, 0, 0.5],
         bounds_hi=d.bounds_hi - [0, 0, 0.5],
         settings=PlannerSettings(resolution_m=d.planner_resolution_m))
     yaw = float(np.arctan2(directions[0, 1], directions[0, 0]))
@@ -192,24 +211,29 @@ def _attempt(seed: int, attempt: int, distribution: ForestDistribution) -> Fores
     return ForestVariant(seed, centres, radii, track, density, min_gap)
 
 
-def sample_forest_variant(seed: int,
-                          distribution: ForestDistribution = ForestDistribution()) -> ForestVariant:
-    """The variant of `seed` (deterministic). Raises PlannerError only if every redraw fails."""
+def sample_forest_variant(seed: int, distribution: ForestDistribution = ForestDistribution(),
+                          collision_radius_m: float | None = None) -> ForestVariant:
+    """The variant of `seed` (deterministic) for a drone of collision_radius_m (default: the
+    shipped platform's), which the track's clearances build on. Raises PlannerError only if
+    every redraw fails."""
+    radius = collision_radius_or_shipped(collision_radius_m)
     error = None
     for attempt in range(_MAX_REDRAWS):
         try:
-            return _attempt(int(seed), attempt, distribution)
+            return _attempt(int(seed), attempt, distribution, radius)
         except PlannerError as failure:
             error = failure
     raise PlannerError(f"{SCENE_NAME} seed {seed}: no track could be planned in {_MAX_REDRAWS} "
                        f"draws (last: {error})")
 
 
-def cache_dir(distribution: ForestDistribution = ForestDistribution()) -> Path:
+def cache_dir(distribution: ForestDistribution = ForestDistribution(),
+              collision_radius_m: float | None = None) -> Path:
     """Where drawn variants are kept: $MJQUAD_CACHE (default ~/.cache/mjquad)/forest_random/<hash
-    of the distribution and of this module's version of the drawing>/."""
+    of the distribution, the collision radius and this module's version of the drawing>/."""
     root = Path(os.environ.get("MJQUAD_CACHE", Path.home() / ".cache" / "mjquad"))
-    key = hashlib.sha256(f"{CACHE_VERSION} {distribution!r}".encode()).hexdigest()[:16]
+    radius = collision_radius_or_shipped(collision_radius_m)
+    key = hashlib.sha256(f"{CACHE_VERSION} {radius!r} {distribution!r}".encode()).hexdigest()[:16]
     return root / SCENE_NAME / key
 
 
@@ -276,19 +300,20 @@ def _load_variant(path: Path, seed: int) -> ForestVariant:
                          float(stored["density_per_m2"]), float(stored["min_gap_m"]))
 
 
-def cached_forest_variant(seed: int,
-                          distribution: ForestDistribution = ForestDistribution()) -> ForestVariant:
-    """sample_forest_variant through the cache (cache_dir): drawn once per seed and machine. An
-    unreadable or inconsistent cache file is drawn again (with a one-line warning naming it); an
-    unwritable cache folder only costs the caching."""
-    path = cache_dir(distribution) / f"{int(seed)}.npz"
+def cached_forest_variant(seed: int, distribution: ForestDistribution = ForestDistribution(),
+                          collision_radius_m: float | None = None) -> ForestVariant:
+    """sample_forest_variant through the cache (cache_dir): drawn once per seed, radius and
+    machine. An unreadable or inconsistent cache file is drawn again (with a one-line warning
+    naming it); an unwritable cache folder only costs the caching."""
+    radius = collision_radius_or_shipped(collision_radius_m)
+    path = cache_dir(distribution, radius) / f"{int(seed)}.npz"
     if path.is_file():
         try:
             return _load_variant(path, int(seed))
         except (OSError, UnreadableFileError) as error:
             warnings.warn(f"{error}; drawing the variant again", UnreadableCacheWarning,
                           stacklevel=2)
-    variant = sample_forest_variant(seed, distribution)
+    variant = sample_forest_variant(seed, distribution, radius)
     try:
         _save_variant(path, variant)
     except OSError:
@@ -297,8 +322,10 @@ def cached_forest_variant(seed: int,
 
 
 def sample_forest_variants(seeds, distribution: ForestDistribution = ForestDistribution(),
-                           processes: int | None = None) -> list[ForestVariant]:
-    """The variants of several seeds, in order, through the cache (cached_forest_variant).
+                           processes: int | None = None,
+                           collision_radius_m: float | None = None) -> list[ForestVariant]:
+    """The variants of several seeds, in order, through the cache (cached_forest_variant), for
+    collision_radius_m (default: the shipped platform's).
 
     processes: worker processes for the seeds not cached yet (None or 1: this process). The
     workers are spawned, not forked (the caller may already run JAX's threads, which fork
@@ -306,14 +333,16 @@ def sample_forest_variants(seeds, distribution: ForestDistribution = ForestDistr
     `if __name__ == "__main__":`, as the `mjquad` command does.
     """
     seeds = [int(seed) for seed in seeds]
-    folder = cache_dir(distribution)
+    radius = collision_radius_or_shipped(collision_radius_m)
+    folder = cache_dir(distribution, radius)
     missing = [seed for seed in seeds if not (folder / f"{seed}.npz").is_file()]
     workers = 1 if processes is None else int(processes)
     if workers > 1 and len(missing) >= _POOL_MIN_SEEDS:
         with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
             list(pool.map(cached_forest_variant, missing, [distribution] * len(missing),
+                          [radius] * len(missing),
                           chunksize=max(1, len(missing) // (4 * workers))))
-    return [cached_forest_variant(seed, distribution) for seed in seeds]
+    return [cached_forest_variant(seed, distribution, radius) for seed in seeds]
 
 
 def variant_scene(variant: ForestVariant,

@@ -47,11 +47,13 @@ import numpy as np
 
 from mjquad.fileio import UnreadableCacheWarning, atomic_write, read_npz
 from mjquad.scene.forest import ForestParams, place_trunks
-from mjquad.scene.random_forest import cached_track, draw_track_points
+from mjquad.scene.random_forest import (cached_track, collision_radius_or_shipped,
+                                        draw_track_points)
 from mjquad.scene.mjcf import SceneDescription, ground_plane
 from mjquad.sdf.bake import BakeParams, grid_layout
 from mjquad.sdf.grid import SDFGrid
 from mjquad.task.mixed_obstacles import TrackObstacles, box_distances, capsule_distances
+from mjquad.track import clearances
 from mjquad.track.planner import PlannerError, PlannerSettings, plan_guiding_path
 from mjquad.track.schema import Track
 
@@ -85,10 +87,12 @@ class MixedDistribution:
     lateral_margin_m: float = 2.5  # waypoints keep this from the patch's long sides
     end_margin_m: float = 3.0  # start and last waypoint keep this from its short sides
     waypoint_tolerance_m: float = 1.0
-    # Obstacle surface to start / waypoint: at least the collision radius plus this.
-    waypoint_margin_m: float = 0.75
-    planner_margin_m: float = 0.35  # the guiding path's search keeps collision radius + this
-    planner_min_margin_m: float = 0.1  # every guiding-path segment keeps collision radius + this
+    # Beyond the collision radius, the forests' margins (mjquad.track.clearances says why these
+    # values): obstacle surface to start / waypoint, at least; the guiding path's search; every
+    # guiding-path segment.
+    waypoint_margin_m: float = clearances.PROCEDURAL_WAYPOINT_MARGIN_M
+    planner_margin_m: float = clearances.PROCEDURAL_PLANNING_MARGIN_M
+    planner_min_margin_m: float = clearances.PROCEDURAL_PATH_MARGIN_M
     planner_resolution_m: float = 0.2
     # The planning grid holds exact distances up to this (m); beyond, it reads this value. Above
     # the planner's preferred clearance (2 x its clearance), so the plan does not change.
@@ -378,7 +382,7 @@ def sample_mixed_variant(seed: int, distribution: MixedDistribution = MixedDistr
     """The variant of `seed` (deterministic). collision_radius_m: the drone's (default: the
     shipped platform's), which the clearances of the track build on. Raises PlannerError only
     if every redraw fails."""
-    radius = _collision_radius(collision_radius_m)
+    radius = collision_radius_or_shipped(collision_radius_m)
     error = None
     for attempt in range(_MAX_REDRAWS):
         try:
@@ -389,20 +393,12 @@ def sample_mixed_variant(seed: int, distribution: MixedDistribution = MixedDistr
                        f"draws (last: {error})")
 
 
-def _collision_radius(collision_radius_m: float | None) -> float:
-    if collision_radius_m is not None:
-        return float(collision_radius_m)
-    from mjquad.quad.params import load_platform
-
-    return float(load_platform().collision_radius_m)
-
-
 def cache_dir(distribution: MixedDistribution = MixedDistribution(),
               collision_radius_m: float | None = None) -> Path:
     """Where drawn variants are kept: $MJQUAD_CACHE (default ~/.cache/mjquad)/mixed_random/<hash
     of the distribution, the collision radius and this module's version of the drawing>/."""
     root = Path(os.environ.get("MJQUAD_CACHE", Path.home() / ".cache" / "mjquad"))
-    radius = _collision_radius(collision_radius_m)
+    radius = collision_radius_or_shipped(collision_radius_m)
     key = hashlib.sha256(f"{CACHE_VERSION} {radius!r} {distribution!r}".encode()).hexdigest()[:16]
     return root / SCENE_NAME / key
 
@@ -440,7 +436,7 @@ def cached_mixed_variant(seed: int, distribution: MixedDistribution = MixedDistr
                          collision_radius_m: float | None = None) -> MixedVariant:
     """sample_mixed_variant through the cache (cache_dir): drawn once per seed and machine. An
     unreadable cache file is drawn again; an unwritable cache folder only costs the caching."""
-    radius = _collision_radius(collision_radius_m)
+    radius = collision_radius_or_shipped(collision_radius_m)
     path = cache_dir(distribution, radius) / f"{int(seed)}.npz"
     if path.is_file():
         try:
@@ -465,7 +461,7 @@ def sample_mixed_variants(seeds, distribution: MixedDistribution = MixedDistribu
     are spawned, as in mjquad.scene.random_forest.sample_forest_variants (guard the script's
     top level with `if __name__ == "__main__":`)."""
     seeds = [int(seed) for seed in seeds]
-    radius = _collision_radius(collision_radius_m)
+    radius = collision_radius_or_shipped(collision_radius_m)
     folder = cache_dir(distribution, radius)
     missing = [seed for seed in seeds if not (folder / f"{seed}.npz").is_file()]
     workers = 1 if processes is None else int(processes)

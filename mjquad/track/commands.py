@@ -9,6 +9,7 @@ import numpy as np
 
 from mjquad.quad.params import load_platform
 from mjquad.track import geometry
+from mjquad.track.clearances import PLANNING_MARGIN_M
 from mjquad.track.planner import PlannerSettings, segment_distances
 from mjquad.track.schema import TrackError, list_tracks, parse_track_file
 from mjquad.track.store import write_guiding_path
@@ -104,7 +105,7 @@ def _plan(args) -> int:
         print(f"{track.name}: {len(points)} points, {length:.1f} m, planned in {seconds:.2f} s")
         if not args.dry_run:
             margin = (f"the track's clearance_m {track.clearance_m}" if track.clearance_m is not None
-                      else f"margin {checks.PLANNING_MARGIN_M}")
+                      else f"margin {PLANNING_MARGIN_M}")
             header = (f"Planned by `mjquad track plan`: clearance = collision radius {radius_m} m "
                       f"+ {margin} m, grid {args.resolution} m.")
             write_guiding_path(track.file, points, header)

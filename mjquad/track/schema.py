@@ -16,9 +16,9 @@ Format (top-level keys; any other key is an error, to catch typos)::
     clearance_m: 0.3         # optional: the margin (m) beyond the collision radius that the start,
                              # the waypoints and the whole guiding path keep from obstacles; the
                              # planner, the validation and the polynomial baseline use it. Without
-                             # it: planner search radius + 0.15, hard minimum and validation the
-                             # collision radius, polynomial baseline radius + 0.05 (see
-                             # mjquad.track.validate)
+                             # it: planner search radius + PLANNING_MARGIN_M, hard minimum and
+                             # validation the collision radius, polynomial baseline radius +
+                             # TRAJECTORY_MARGIN_M (mjquad.track.clearances)
     start:
       position: [-25.0, 0.0, 1.5]
       yaw_deg: 0.0           # optional (default 0): heading about +z, degrees

@@ -12,8 +12,8 @@ track has
 
 A track that gives `clearance_m` (its margin beyond r) must keep r + clearance_m instead of r
 everywhere above, and its planned path keeps that too. A track without a guiding path gets one
-from the planner, which searches with clearance r + clearance_m, or r + PLANNING_MARGIN_M for a
-track without one (then only r is kept where a waypoint sits in a narrower gap); when the planner
+from the planner, which searches with clearance r + clearance_m, or r + PLANNING_MARGIN_M
+(mjquad.track.clearances) for a track without one (then only r is kept where a waypoint sits in a narrower gap); when the planner
 finds none, the unreachable waypoint is named.
 """
 
@@ -25,24 +25,24 @@ from pathlib import Path
 import numpy as np
 
 from mjquad.track import geometry
+from mjquad.track.clearances import PLANNING_MARGIN_M, clearance_m
 from mjquad.track.planner import (PlannerError, PlannerSettings, plan_guiding_path,
                                   segment_distances)
 from mjquad.track.schema import Track, TrackError
 
-PLANNING_MARGIN_M = 0.15  # planned paths keep collision radius + this where space allows
 PATH_CHECK_STEP_M = 0.05  # sample spacing of the guiding-path collision check
 MAX_START_OFFSET_M = 1.0  # largest allowed distance from the start to the guiding path
 
 
 def required_clearance_m(track: Track, radius_m: float) -> float:
     """The distance (m) from obstacles the track's points and path must keep: r + clearance_m."""
-    return radius_m + (track.clearance_m or 0.0)
+    return clearance_m(radius_m, track.clearance_m, 0.0)
 
 
 def planning_clearance_m(track: Track, radius_m: float) -> float:
-    """The clearance (m) the planner's search keeps: r + the track's margin or PLANNING_MARGIN_M."""
-    margin = PLANNING_MARGIN_M if track.clearance_m is None else track.clearance_m
-    return radius_m + margin
+    """The clearance (m) the planner's search keeps: r + the track's margin or PLANNING_MARGIN_M
+    (mjquad.track.clearances)."""
+    return clearance_m(radius_m, track.clearance_m, PLANNING_MARGIN_M)
 
 
 def _clearance_text(track: Track, radius_m: float) -> str:

@@ -5,8 +5,9 @@ Each variant (mjquad.scene.random_forest) is a track of the bank with its own tr
 task's SDF and both backends' depth rays read the trunks of the current track. The variants share
 the scene models/scenes/forest_random.xml (the ground and the flight volume).
 
-Variants are drawn once per machine and kept in a cache (mjquad.scene.random_forest.cache_dir),
-≈0.13 s per variant on one core the first time.
+The track clearances build on the platform's collision radius, so variants are drawn for the
+world's platform and kept in a cache per machine and radius
+(mjquad.scene.random_forest.cache_dir), ≈0.13 s per variant on one core the first time.
 
 Seeds: training uses seeds first_seed .. first_seed + num_variants - 1 (default 0 .. 1023);
 evaluation on unseen forests uses seeds from HELD_OUT_FIRST_SEED on, which no training bank of
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from mjquad.quad.params import Platform
+from mjquad.quad.params import Platform, load_platform
 from mjquad.scene import load_scene
 from mjquad.scene.random_forest import (
     SCENE_NAME,
@@ -52,9 +53,12 @@ def random_forest_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: in
                         config: TaskConfig | None = None, platform: Platform | None = None,
                         distribution: ForestDistribution = ForestDistribution(),
                         processes: int | None = None) -> TaskWorld:
-    """A world of the variants of seeds first_seed .. first_seed + num_variants - 1."""
+    """A world of the variants of seeds first_seed .. first_seed + num_variants - 1, drawn with
+    the platform's collision radius."""
     if num_variants < 1:
         raise ValueError(f"num_variants must be >= 1, got {num_variants}")
+    platform = platform if platform is not None else load_platform()
     seeds = range(int(first_seed), int(first_seed) + int(num_variants))
-    return variants_world(sample_forest_variants(seeds, distribution, processes), config,
-                          platform, distribution)
+    variants = sample_forest_variants(seeds, distribution, processes,
+                                      platform.collision_radius_m)
+    return variants_world(variants, config, platform, distribution)

@@ -1,5 +1,5 @@
 <mujoco model="forest_random">
-  <!-- the shared ground of mjquad.scene.random_forest variants; their trunks are drawn per variant from ForestDistribution(length_m=40.0, width_m=16.0, density_range_per_m2=(0.02, 0.08), radius_low_range_m=(0.1, 0.2), radius_high_range_m=(0.25, 0.45), min_gap_range_m=(1.2, 2.5), trunk_height_m=8.0, flight_ceiling_m=6.0, waypoint_count_range=(2, 6), altitude_range_m=(1.5, 4.0), lateral_margin_m=2.5, end_margin_m=3.0, waypoint_tolerance_m=1.0, waypoint_clearance_m=1.0, planner_clearance_m=0.6, planner_min_clearance_m=0.35, planner_resolution_m=0.2) -->
+  <!-- the shared ground of mjquad.scene.random_forest variants; their trunks are drawn per variant from ForestDistribution(length_m=40.0, width_m=16.0, density_range_per_m2=(0.02, 0.08), radius_low_range_m=(0.1, 0.2), radius_high_range_m=(0.25, 0.45), min_gap_range_m=(1.2, 2.5), trunk_height_m=8.0, flight_ceiling_m=6.0, waypoint_count_range=(2, 6), altitude_range_m=(1.5, 4.0), lateral_margin_m=2.5, end_margin_m=3.0, waypoint_tolerance_m=1.0, waypoint_margin_m=0.75, planner_margin_m=0.35, planner_min_margin_m=0.1, planner_resolution_m=0.2) -->
   <compiler angle="radian"/>
   <statistic center="0 0 3" extent="40"/>
   <visual>
