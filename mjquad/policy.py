@@ -2,7 +2,7 @@
 
 Both trainers (JAX PPO and SB3 PPO) export a policy to one `.npz` file; `eval`, `render` and `demo`
 load it with `Policy.load(path)` and call `policy.act(obs)` without importing any trainer, JAX or
-torch. The file holds (format version `FORMAT_VERSION`):
+torch. The file holds (format version `FORMAT_VERSION`, 2):
 
   format_version          ()                int
   activation              ()                str, a key of ACTIVATIONS
@@ -13,9 +13,18 @@ torch. The file holds (format version `FORMAT_VERSION`):
   obs_mean, obs_var       (obs_size,)       float32, observation normalization statistics
   obs_epsilon, obs_clip   ()                float32, normalized = clip((obs - mean) / sqrt(var + eps), ±clip)
   action_scale            (action_size,)    float32, action = clip(net(obs), -1, 1) * action_scale
-  env_config              ()                str, JSON of the environment configuration trained on
-  platform_params         ()                str, JSON of the quadrotor platform parameters
+  env_config              ()                str, JSON of every field of the TaskConfig trained
+                                            with (mjquad.task.config.task_config_dict), its
+                                            training_progress the run's at the export
+                                            (mjquad.task.curriculum.training_progress)
+  platform_params         ()                str, JSON of every field of the Platform trained with
   metadata                ()                str, JSON: trainer, steps, wall time, command, ...
+
+Format 1 files (the shipped policies/) hold the same fields, but their env config is read only
+for the task settings of a fixed list, and their training progress is in the metadata; they
+are still read (mjquad.evaluation.pilots restores the task and platform of either format).
+This module only reads and writes the JSON: turning it into a TaskConfig and a Platform is the
+evaluation layer's, above the task and platform modules.
 """
 
 from __future__ import annotations
@@ -28,7 +37,8 @@ import numpy as np
 
 from mjquad.fileio import UnreadableFileError, atomic_write, read_npz
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_FORMAT_VERSIONS = (1, 2)
 
 
 def _relu(x, xp):
@@ -82,6 +92,9 @@ class Policy:
     platform_params: dict = field(default_factory=dict)
     metadata: dict = field(default_factory=dict)
     source: str = "<memory>"
+    # The format the env config follows (module docstring); a file read keeps its own, so that
+    # saving a format-1 policy again does not label its env config as a complete one.
+    format_version: int = FORMAT_VERSION
 
     def __post_init__(self):
         self.layers = [
@@ -158,7 +171,7 @@ class Policy:
     def save(self, path) -> Path:
         """Write the policy atomically (temporary file + rename). Returns the path."""
         arrays = {
-            "format_version": np.array(FORMAT_VERSION),
+            "format_version": np.array(self.format_version),
             "activation": np.array(self.activation),
             "num_layers": np.array(len(self.layers)),
             "log_std": self.log_std,
@@ -197,9 +210,10 @@ class Policy:
             return arrays[name]
 
         version = int(get("format_version"))
-        if version != FORMAT_VERSION:
+        if version not in READABLE_FORMAT_VERSIONS:
             raise PolicyFormatError(
-                f"{source}: field 'format_version': version {version} is not supported (this mjquad reads {FORMAT_VERSION})"
+                f"{source}: field 'format_version': version {version} is not supported (this mjquad reads "
+                f"{', '.join(map(str, READABLE_FORMAT_VERSIONS))})"
             )
         num_layers = int(get("num_layers"))
         layers = [(get(f"layer_{i}/weight"), get(f"layer_{i}/bias")) for i in range(num_layers)]
@@ -223,6 +237,7 @@ class Policy:
             platform_params=get_json("platform_params"),
             metadata=get_json("metadata"),
             source=source,
+            format_version=version,
         )
 
 

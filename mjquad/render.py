@@ -20,7 +20,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mjquad.evaluation.pilots import evaluation_config, load_pilot
+from mjquad.evaluation.pilots import evaluation_config, load_pilot, pilot_platform
 from mjquad.evaluation.rollout import FlightLog, fly
 from mjquad.scene.mjcf import CEILING_GROUP
 from mjquad.scene.render import PATH_RGBA, add_polyline, add_waypoint
@@ -181,8 +181,9 @@ def render_flight(pilot, track: str, output=None, width: int = 480, height: int 
     from mjquad.backends.mujoco_cpu import MjQuadEnv
 
     pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
-    parsed = load_track(track)
-    env = MjQuadEnv([str(track)], evaluation_config(pilot))
+    platform = pilot_platform(pilot)  # a policy's own drone, as trained
+    parsed = load_track(track, platform)
+    env = MjQuadEnv([str(track)], evaluation_config(pilot), platform=platform)
     return _film(env, parsed, pilot, output, width, height, fps, max_seconds, seed, plot)
 
 
@@ -207,11 +208,12 @@ def render_forest_variant(pilot, forest_seed: int, output=None, width: int = 480
     if int(forest_seed) < 0:  # numpy's seed sequences take no negative entropy
         raise ValueError(f"--forest-seed = {forest_seed}: a variant seed must be >= 0")
     pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
-    variant = sample_forest_variant(int(forest_seed))
+    platform = pilot_platform(pilot)
+    variant = sample_forest_variant(int(forest_seed), collision_radius_m=platform.collision_radius_m)
     with tempfile.TemporaryDirectory() as temporary:
         xml_path = write_scene(variant_scene(variant), workdir or temporary)
-        world = build_task_world(load_scene(xml_path), [variant.track],
-                                 evaluation_config(pilot), trunks=variant_trunks([variant]))
+        world = build_task_world(load_scene(xml_path), [variant.track], evaluation_config(pilot),
+                                 platform, trunks=variant_trunks([variant]))
         env = MjQuadEnv((), world=world)
         return _film(env, variant.track, pilot, output, width, height, fps, max_seconds, seed,
                      plot)
@@ -227,8 +229,9 @@ def view_flight(pilot, track: str, seed: int = 0, max_seconds: float | None = No
 
     require_display()
     pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
-    parsed = load_track(track)
-    env = MjQuadEnv([str(track)], evaluation_config(pilot))
+    platform = pilot_platform(pilot)  # a policy's own drone, as trained
+    parsed = load_track(track, platform)
+    env = MjQuadEnv([str(track)], evaluation_config(pilot), platform=platform)
     body_id = env.physics.index.body_id
     viewer = LiveViewer(env.model, env.data, body_id, 1.0 / env.config.control_dt_s)
     with viewer.handle.lock():

@@ -610,25 +610,30 @@ def test_a_baseline_flies_each_unseen_forest_on_its_own_plan():
 SCHEDULE = [[0.0, 5.0], [0.5, 7.5], [0.625, 10.0]]
 
 
-def _policy(env_config, metadata):
+def _policy(env_config, metadata, format_version=2):
     return Policy(layers=[(np.zeros((34, 4)), np.zeros(4))], activation="relu",
                   log_std=np.zeros(4), obs_mean=np.zeros(34), obs_var=np.ones(34),
-                  env_config=env_config, metadata=metadata)
+                  env_config=env_config, metadata=metadata, format_version=format_version)
 
 
 def test_trained_speed_limit(tmp_path):
-    pilot = PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE}, {"training_progress": 0.6}),
-                        name="p")
+    # Format 2: the stored TaskConfig's schedule at its own training progress.
+    stored = {"speed_limit_schedule": SCHEDULE, "training_progress": 0.6}
+    pilot = PolicyPilot(_policy(stored, {}), name="p")
     assert trained_speed_limit(pilot) == 7.5
-    saved = _policy({"speed_limit_schedule": SCHEDULE, "observation": "depth"},
-                    {"training_progress": 0.6}).save(tmp_path / "p.npz")
+    saved = _policy({**stored, "observation": "depth"}, {}).save(tmp_path / "p.npz")
     assert trained_speed_limit(PolicyPilot(Policy.load(saved))) == 7.5  # through JSON
     # The curriculum's own lookup at the same progress (starts inclusive).
     config = TaskConfig(speed_limit_schedule=tuple(map(tuple, SCHEDULE)))
     for progress in (0.0, 0.49, 0.5, 0.624, 0.625, 1.0):
-        pilot = PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE},
-                                    {"training_progress": progress}))
+        pilot = PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE,
+                                     "training_progress": progress}, {}))
         assert trained_speed_limit(pilot) == config.speed_limit_mps(progress)
+    # Format 1 (the shipped files) kept the progress in the metadata.
+    old = _policy({"speed_limit_schedule": SCHEDULE}, {"training_progress": 0.6}, format_version=1)
+    assert trained_speed_limit(PolicyPilot(old)) == 7.5
+    assert trained_speed_limit(PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE}, {},
+                                                   format_version=1))) is None
     assert trained_speed_limit(PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE}, {}))) is None
     assert trained_speed_limit(PolicyPilot(_policy({}, {"training_progress": 0.6}))) is None
     assert trained_speed_limit(HoverPilot()) is None

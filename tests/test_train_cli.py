@@ -54,7 +54,8 @@ def test_bad_file_names_the_file(tmp_path):
 def test_export_every_writes_a_policy_per_multiple_with_its_training_progress(tmp_path):
     """--export-every 64 on a 256-step run (64 env steps per update): snapshots at 64, 128, 192
     and 256 steps, each recording the fraction of training done (for the speed limit it was
-    trained with), and the final policy too."""
+    trained with) in its stored task config, and the final policy too."""
+    from mjquad.evaluation.pilots import policy_training_progress
     from mjquad.policy import Policy
     from mjquad_train.cli import main
 
@@ -70,8 +71,9 @@ def test_export_every_writes_a_policy_per_multiple_with_its_training_progress(tm
     for steps in (64, 128, 192, 256):
         policy = Policy.load(run_dir / "policies" / f"step_{steps}.npz")
         assert policy.metadata["env_steps"] == steps
-        assert policy.metadata["training_progress"] == steps / 256
-    assert Policy.load(run_dir / "policy.npz").metadata["training_progress"] == 1.0
+        assert policy.env_config["training_progress"] == steps / 256
+        assert policy_training_progress(policy) == steps / 256
+    assert policy_training_progress(Policy.load(run_dir / "policy.npz")) == 1.0
     assert main(["--trainer", "jax", "--env", "PointReach-v0", "--export-every", "-1",
                  "--runs-dir", str(tmp_path / "refused")]) == 2
     assert not (tmp_path / "refused").exists()  # refused before a run folder is made

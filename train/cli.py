@@ -402,7 +402,8 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
     if args.distributed:
         jax.distributed.initialize()
     from mjquad_train.checkpoint import CheckpointFolder, load_checkpoint
-    from mjquad_train.envs import env_descriptions, make_functional_env
+    from mjquad.task.curriculum import training_progress
+    from mjquad_train.envs import at_progress, env_descriptions, make_functional_env
     from mjquad_train.jax_ppo import make_train
     from mjquad_train.logging import RunLogger, chunk_scalars
 
@@ -463,17 +464,18 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
         if env_steps - clock["checkpoint_steps"] >= args.checkpoint_every:
             save_checkpoint(state)
             clock["checkpoint_steps"] = env_steps
+        exported_config = at_progress(env_config, float(training_progress(env_steps, final_steps)))
         if is_writer and snapshots.due(env_steps):
-            snapshot_metadata = {"env_id": args.env, "env_steps": env_steps, "command": " ".join(sys.argv),
-                                 "training_progress": min(env_steps / final_steps, 1.0)}
+            snapshot_metadata = {"env_id": args.env, "env_steps": env_steps, "command": " ".join(sys.argv)}
             if population:
                 for run, name in enumerate(variant_names):
                     snapshots.save(env_steps, trainer.export_policy(
-                        state, env_config, platform_params, {**snapshot_metadata, "track": name, "run": run}, run=run),
-                        prefix=f"{name}.")
+                        state, exported_config, platform_params, {**snapshot_metadata, "track": name, "run": run},
+                        run=run), prefix=f"{name}.")
             else:
-                snapshots.save(env_steps, trainer.export_policy(state, env_config, platform_params, snapshot_metadata))
-        evaluator.maybe_evaluate(env_steps, lambda: trainer.export_policy(state, env_config, platform_params))
+                snapshots.save(env_steps, trainer.export_policy(state, exported_config, platform_params,
+                                                                snapshot_metadata))
+        evaluator.maybe_evaluate(env_steps, lambda: trainer.export_policy(state, exported_config, platform_params))
         if args.max_wall_s is not None and now - started > args.max_wall_s:
             raise _WallBudgetSpent
         if stop():
@@ -495,8 +497,8 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
     wall_s = time.perf_counter() - started
     save_checkpoint(state)
     if is_writer:
+        env_config = at_progress(env_config, float(training_progress(trainer.env_steps(state), final_steps)))
         metadata = {"env_id": args.env, **_trained_tracks(args), "env_steps": trainer.env_steps(state), "wall_s": wall_s,
-                    "training_progress": min(trainer.env_steps(state) / final_steps, 1.0),
                     "device": str(jax.devices()[0].device_kind), "command": " ".join(sys.argv)}
         if population:
             (run_dir / "policies").mkdir(exist_ok=True)
@@ -516,7 +518,8 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
 
 
 def _run_sb3(args, config, run_dir: Path, stop) -> int:
-    from mjquad_train.envs import env_descriptions, make_vec_env
+    from mjquad.task.curriculum import training_progress
+    from mjquad_train.envs import at_progress, env_descriptions, make_vec_env
     from mjquad_train.logging import RunLogger
     from mjquad_train.sb3_ppo import (
         MODEL_FILE, SB3CheckpointFolder, export_sb3_policy, load_sb3_checkpoint, make_sb3_ppo, train_sb3, wrap_env,
@@ -545,15 +548,16 @@ def _run_sb3(args, config, run_dir: Path, stop) -> int:
     snapshots = _Snapshots(run_dir / "policies", args.export_every, model.num_timesteps)
 
     def on_update(env_steps, scalars):
+        progress = float(training_progress(env_steps, config.total_timesteps))
         if follows_progress:
-            venv.env_method("set_training_progress", min(env_steps / config.total_timesteps, 1.0))
+            venv.env_method("set_training_progress", progress)
         logger.write(env_steps, scalars)
         _show_progress(bar, env_steps, scalars)
-        evaluator.maybe_evaluate(env_steps, lambda: export_sb3_policy(model))
+        exported_config = at_progress(env_config, progress)
+        evaluator.maybe_evaluate(env_steps, lambda: export_sb3_policy(model, exported_config, platform_params))
         if snapshots.due(env_steps):
-            snapshots.save(env_steps, export_sb3_policy(model, env_config, platform_params, metadata={
-                "env_id": args.env, "env_steps": env_steps, "command": " ".join(sys.argv),
-                "training_progress": min(env_steps / config.total_timesteps, 1.0)}))
+            snapshots.save(env_steps, export_sb3_policy(model, exported_config, platform_params, metadata={
+                "env_id": args.env, "env_steps": env_steps, "command": " ".join(sys.argv)}))
 
     started = time.perf_counter()
     train_sb3(model, config, on_update, lambda m: checkpoints.save(m, config), args.checkpoint_every, stop)
@@ -563,7 +567,8 @@ def _run_sb3(args, config, run_dir: Path, stop) -> int:
         return _stopped(stop, run_dir, model.num_timesteps, logger, bar)
     metadata = {"env_id": args.env, **_trained_tracks(args), "wall_s": wall_s, "device": config.device,
                 "command": " ".join(sys.argv)}
-    policy = export_sb3_policy(model, env_config, platform_params, metadata=metadata)
+    exported_config = at_progress(env_config, float(training_progress(model.num_timesteps, config.total_timesteps)))
+    policy = export_sb3_policy(model, exported_config, platform_params, metadata=metadata)
     policy.save(run_dir / "policy.npz")
     evaluator.finish(model.num_timesteps, policy)
     logger.close()

@@ -55,15 +55,22 @@ def make_vec_env(env_id: str, n_envs: int, seed: int, **env_kwargs):
     return venv
 
 
-def _as_dict(value) -> dict:
-    if value is None:
-        return {}
-    if dataclasses.is_dataclass(value):
-        return dataclasses.asdict(value)
-    return dict(value)
-
-
 def env_descriptions(env) -> tuple[dict, dict]:
-    """(env config, platform params) of an env for the policy file, when the env exposes them."""
+    """(env config, platform params) of an env for the policy file (mjquad.policy): every field of
+    its TaskConfig and of its Platform as JSON values; empty for an env without them (the toy)."""
+    from mjquad.task.config import TaskConfig, task_config_dict
+
     target = getattr(env, "unwrapped", env)
-    return _as_dict(getattr(target, "config", None)), _as_dict(getattr(target, "platform_params", None))
+    config = getattr(target, "config", None)
+    platform = getattr(target, "platform_params", None)
+    if dataclasses.is_dataclass(platform):
+        platform = dataclasses.asdict(platform)
+    return (task_config_dict(config) if isinstance(config, TaskConfig) else {},
+            dict(platform or {}))
+
+
+def at_progress(env_config: dict, progress: float) -> dict:
+    """The env config of a policy exported at `progress` (mjquad.task.curriculum.training_progress):
+    its TaskConfig's training_progress is the run's, the one place a policy file records it (an
+    env without a TaskConfig, the toy, records only that field)."""
+    return {**env_config, "training_progress": float(progress)}

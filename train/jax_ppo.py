@@ -35,6 +35,7 @@ import optax
 from jax.sharding import Mesh, PartitionSpec
 
 from mjquad.policy import Policy, normalize_obs
+from mjquad.task.curriculum import training_progress
 from mjquad_train import networks
 from mjquad_train.gae import bootstrap_values, compute_gae
 from mjquad_train.normalizer import RunningStats, init_stats, merge_moments, update_stats
@@ -293,7 +294,9 @@ class JaxPPO:
         """num_steps environment steps of all envs of the shard. Returns (state, transitions, log sums)."""
         cfg = self.config
         params, stats = state.params, state.obs_stats
-        progress = state.update_step.astype(jnp.float32) / max(cfg.num_updates, 1)
+        # The fraction of the run's updates done, each the same number of env steps: the training
+        # progress the CLI exports with the policy (mjquad.task.curriculum.training_progress).
+        progress = training_progress(state.update_step.astype(jnp.float32), cfg.num_updates, jnp)
         policy_log_std = params["policy"]["log_std"]
 
         def step(carry, _):

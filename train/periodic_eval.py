@@ -128,7 +128,7 @@ def _episode_scalars(log) -> dict:
 
 class EpisodeFlier:
     """Flies evaluation episodes of policies on one track; keeps its CPU environment between
-    flights (rebuilt only when a policy asks for another task config)."""
+    flights (rebuilt only when a policy asks for another task config or platform)."""
 
     def __init__(self, track: str, seed: int = 0):
         from mjquad.world.tracks import load_track
@@ -137,27 +137,27 @@ class EpisodeFlier:
         self.track = load_track(track)
         self.seed = int(seed)
         self._env = None
-        self._env_config = None
+        self._env_setup = None
 
-    def _env_for(self, task_config):
+    def _env_for(self, task_config, platform):
         from mjquad.backends.mujoco_cpu import MjQuadEnv
 
-        if self._env is None or task_config != self._env_config:
+        if self._env is None or (task_config, platform) != self._env_setup:
             self.close()
-            self._env = MjQuadEnv([self.track_name], task_config)
-            self._env_config = task_config
+            self._env = MjQuadEnv([self.track_name], task_config, platform=platform)
+            self._env_setup = (task_config, platform)
         return self._env
 
     def fly(self, policy, env_steps: int, folder) -> EvaluationEpisode:
         """Fly one episode of `policy` (mjquad.policy.Policy) and write its files into `folder`."""
-        from mjquad.evaluation.pilots import PolicyPilot, evaluation_config
+        from mjquad.evaluation.pilots import PolicyPilot, evaluation_config, pilot_platform
         from mjquad.evaluation.plots import flight_figure
         from mjquad.evaluation.rollout import fly
 
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         pilot = PolicyPilot(policy, name=f"step {env_steps:,}")
-        env = self._env_for(evaluation_config(pilot))
+        env = self._env_for(evaluation_config(pilot), pilot_platform(pilot))
         log = fly(env, pilot, self.track, seed=self.seed)
         policy.save(folder / "policy.npz")
         write_telemetry_csv(folder / "telemetry.csv", log)

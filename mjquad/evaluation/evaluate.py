@@ -6,7 +6,7 @@ import warnings
 from dataclasses import dataclass
 
 from mjquad.evaluation.metrics import EvaluationSummary, RunResult, run_results, summarize
-from mjquad.evaluation.pilots import Pilot, evaluation_config, load_pilot
+from mjquad.evaluation.pilots import Pilot, evaluation_config, load_pilot, pilot_platform
 from mjquad.evaluation.rollout import FlightLog, fly
 from mjquad.task.config import TaskConfig
 from mjquad.world.tracks import load_track
@@ -42,23 +42,25 @@ class Evaluation:
 
 def evaluate(pilot: Pilot | str, track: str, runs: int = 30, seed: int = 0,
              config: TaskConfig | None = None, nthread: int = 0,
-             method: str | None = None) -> Evaluation:
+             method: str | None = None, overrides: dict | None = None) -> Evaluation:
     """Fly `runs` episodes of `pilot` from the start of `track` (a shipped name or a .yaml path).
 
-    pilot: a Pilot or a spec for load_pilot (baseline name or policy file); config: base task
-    config (eval mode, drag randomization and the pilot's observation are set on top, see
-    mjquad.evaluation.pilots.evaluation_config); nthread: mujoco.batch threads (0: all CPUs).
-    Deterministic for a seed: run i uses seed + i.
+    pilot: a Pilot or a spec for load_pilot (baseline name or policy file), flown with its own
+    task and platform where its file stores them; config: the base task config of a pilot that
+    stores none; overrides: TaskConfig fields set on top for any pilot (eval mode and the
+    pilot's observation are set too, see mjquad.evaluation.pilots.evaluation_config); nthread:
+    mujoco.batch threads (0: all CPUs). Deterministic for a seed: run i uses seed + i.
     """
     from mjquad.backends.mujoco_cpu import MjQuadVectorEnv
 
     if runs < 1:
         raise ValueError(f"runs must be >= 1, got {runs}")
     pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
-    task_config = evaluation_config(pilot, config)
-    parsed = load_track(track)
+    task_config = evaluation_config(pilot, config, **(overrides or {}))
+    platform = pilot_platform(pilot)
+    parsed = load_track(track, platform)
     warn_if_trained_elsewhere(pilot, parsed.name)
-    env = MjQuadVectorEnv([str(track)], runs, task_config, nthread=nthread)
+    env = MjQuadVectorEnv([str(track)], runs, task_config, nthread=nthread, platform=platform)
     try:
         log = fly(env, pilot, parsed, seed=seed)
     finally:

@@ -22,12 +22,13 @@ import numpy as np
 
 from mjquad.evaluation.evaluate import Evaluation, evaluate
 from mjquad.evaluation.metrics import RunResult, run_results, summarize
-from mjquad.evaluation.pilots import Pilot, PolicyPilot, evaluation_config, load_pilot
+from mjquad.evaluation.pilots import (Pilot, PolicyPilot, evaluation_config, load_pilot,
+                                      pilot_platform, policy_training_progress,
+                                      stored_task_config)
 from mjquad.evaluation.report import write_csv
 from mjquad.evaluation.rollout import fly
-from mjquad.quad.params import load_platform
 from mjquad.scene.random_forest import ForestDistribution, sample_forest_variants
-from mjquad.task.config import TaskConfig, default_task_config
+from mjquad.task.config import TaskConfig
 from mjquad.world import mixed_random
 from mjquad.world.forest_random import HELD_OUT_FIRST_SEED, variants_world
 
@@ -46,7 +47,9 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
     """`runs` episodes on each of the forests of seeds first_seed .. + num_forests - 1.
 
     family: "ForestRandom" (the forests of `distribution`) or "MixedRandom" (the mixed worlds
-    of mjquad.scene.random_mixed, drawn for the shipped platform; `distribution` is then unused).
+    of mjquad.scene.random_mixed; `distribution` is then unused). Either is drawn for the
+    pilot's platform (mjquad.evaluation.pilots.pilot_platform: a policy's own), whose collision
+    radius the tracks' clearances build on.
 
     Run r of forest f is seeded seed + f * runs + r (its drag draw); the RunResults'
     waypoint_count is that forest's. Deterministic for the seeds. A policy flies all forests
@@ -61,18 +64,19 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
     pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
     seeds = range(int(first_seed), int(first_seed) + int(num_forests))
     task_config = evaluation_config(pilot, config)
+    platform = pilot_platform(pilot)
     if family == "MixedRandom":
-        platform = load_platform()  # the evaluation flies the shipped drone, as in the forests
         variants = mixed_random.sample_mixed_variants(seeds, processes=processes,
                                                       collision_radius_m=platform.collision_radius_m)
 
         def build(chosen):
             return mixed_random.variants_world(chosen, task_config, platform)
     else:
-        variants = sample_forest_variants(seeds, distribution, processes)
+        variants = sample_forest_variants(seeds, distribution, processes,
+                                          platform.collision_radius_m)
 
         def build(chosen):
-            return variants_world(chosen, task_config, distribution=distribution)
+            return variants_world(chosen, task_config, platform, distribution)
     if isinstance(pilot, PolicyPilot):
         results, log = _fly_forests(pilot, variants, runs, seed, build, nthread)
     else:
@@ -136,16 +140,15 @@ def _row(pilot_name, speed_limit, set_name, results: list[RunResult]) -> General
 
 def trained_speed_limit(pilot: Pilot) -> float | None:
     """v_max (m/s) of the speed curriculum at the training progress a policy was exported at
-    (the speed limit it last trained with), when its file records both; None otherwise."""
-    policy = getattr(pilot, "policy", None)
-    if policy is None:
+    (the speed limit it last trained with): its stored TaskConfig's schedule at its stored
+    progress (mjquad.evaluation.pilots); None where the file records either not."""
+    policy = pilot.policy if isinstance(pilot, PolicyPilot) else None
+    if policy is None or "speed_limit_schedule" not in policy.env_config:
         return None
-    progress = policy.metadata.get("training_progress")
-    schedule = policy.env_config.get("speed_limit_schedule")
-    if progress is None or not schedule:
+    progress = policy_training_progress(policy)
+    if progress is None:
         return None
-    schedule = tuple((float(start), float(value)) for start, value in schedule)
-    return default_task_config(speed_limit_schedule=schedule).speed_limit_mps(float(progress))
+    return stored_task_config(policy).speed_limit_mps(progress)
 
 
 def generalization_table(pilots, num_forests: int = 100, forest_runs: int = 1, tracks=(),

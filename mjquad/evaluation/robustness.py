@@ -1,9 +1,10 @@
 """Robustness of a pilot to perturbations that grow one axis at a time (`mjquad robustness`).
 
 Each axis is one TaskConfig field of the sensor models, control latency or randomized dynamics
-(mjquad.task.sensors, latency, dynamics_randomization), swept from 0 (the default task) to its
-largest value; every point is an `evaluate` of the same runs and seeds with that field set, on
-the CPU. The zero point is the same task for every axis, so it is flown once.
+(mjquad.task.sensors, latency, dynamics_randomization), swept from 0 to its largest value; every
+point is an `evaluate` of the same runs and seeds with that field set on top of the pilot's own
+task (a policy's stored one), on the CPU. Where the pilot's task sets none of the axes, the
+zero point is the same task for every axis, so it is flown once.
 """
 
 from __future__ import annotations
@@ -13,8 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjquad.evaluation.evaluate import evaluate
-from mjquad.evaluation.pilots import load_pilot
-from mjquad.task.config import default_task_config
+from mjquad.evaluation.pilots import evaluation_config, load_pilot
 
 
 @dataclass(frozen=True)
@@ -62,10 +62,11 @@ def robustness_rows(pilot, track: str, runs: int = 10, seed: int = 0, points: in
     for axis in axes:
         for value in axis_values(axis, points):
             field_value = axis.to_field(value)
-            config = default_task_config(**{axis.field: field_value})
+            overrides = {axis.field: field_value}
+            config = evaluation_config(pilot, **overrides)
             if config not in flown:
-                flown[config] = evaluate(pilot, track, runs=runs, seed=seed, config=config,
-                                         nthread=nthread).summary
+                flown[config] = evaluate(pilot, track, runs=runs, seed=seed, nthread=nthread,
+                                         overrides=overrides).summary
             summary = flown[config]
             rows.append({"axis": axis.name, "value": value, "unit": axis.unit,
                          "field": axis.field, "field_value": field_value,

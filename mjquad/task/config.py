@@ -292,6 +292,56 @@ def default_task_config(**overrides) -> TaskConfig:
     return TaskConfig(**overrides)
 
 
+def task_config_dict(config: TaskConfig) -> dict:
+    """Every field of `config` as JSON values (what policy files store): tuples as lists, the
+    observation variant by its value, the reward coefficients as a dict of their fields."""
+    def plain(value):
+        if isinstance(value, enum.Enum):
+            return value.value
+        if isinstance(value, (list, tuple)):
+            return [plain(item) for item in value]
+        if isinstance(value, dict):
+            return {key: plain(item) for key, item in value.items()}
+        return value
+
+    return plain(dataclasses.asdict(config))
+
+
+def task_config_from_dict(raw: dict, defaults: TaskConfig, source: str = "<dict>") -> TaskConfig:
+    """The TaskConfig that task_config_dict wrote (lists back to tuples, the reward to its
+    dataclass). A field `raw` lacks keeps its value in `defaults`, so a file written before a
+    field was added reads as the task it flew (new fields default to the old behaviour, see
+    TASK_VERSIONS); a field TaskConfig does not have is a TaskConfigError naming `source`."""
+    if not isinstance(raw, dict):
+        raise TaskConfigError(f"{source}: expected a mapping of TaskConfig fields, got {raw!r}")
+    fields = {f.name for f in dataclasses.fields(TaskConfig)}
+    unknown = sorted(set(raw) - fields)
+    if unknown:
+        raise TaskConfigError(f"{source}: unknown task config field(s) {unknown}; known: "
+                              f"{sorted(fields)}")
+    values = {}
+    for name, value in raw.items():
+        if name == "reward":
+            reward_fields = {f.name for f in dataclasses.fields(RewardCoefficients)}
+            if not isinstance(value, dict) or not set(value) <= reward_fields:
+                raise TaskConfigError(f"{source}: field 'reward': expected a mapping of "
+                                      f"{sorted(reward_fields)}, got {value!r}")
+            value = dataclasses.replace(defaults.reward, **value)
+        elif isinstance(getattr(defaults, name), tuple):
+            value = _as_tuples(value)
+        values[name] = value
+    try:
+        return dataclasses.replace(defaults, **values)
+    except (TypeError, ValueError) as error:
+        raise TaskConfigError(f"{source}: {error}") from None
+
+
+def _as_tuples(value):
+    if isinstance(value, (list, tuple)):
+        return tuple(_as_tuples(item) for item in value)
+    return value
+
+
 def _variant(value) -> ObservationVariant:
     try:
         return ObservationVariant(value)

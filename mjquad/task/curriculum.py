@@ -1,4 +1,5 @@
-"""The speed curriculum (thesis §4.3): the upper speed limit v_max by training progress.
+"""The speed curriculum (thesis §4.3): the upper speed limit v_max by training progress, and
+what training progress is (`training_progress`).
 
 One array function for both backends and the config: NumPy for the CPU backend and
 TaskConfig.speed_limit_mps, jax.numpy with a traced progress for MJX.
@@ -17,3 +18,12 @@ def speed_limit_mps(schedule, training_progress, xp=np):
     values = xp.asarray([value for _, value in schedule])
     index = xp.clip(xp.sum(training_progress >= starts) - 1, 0, len(schedule) - 1)
     return values[index]
+
+
+def training_progress(done, total: int, xp=np):
+    """The training progress of a run, the one definition the speed curriculum reads (the
+    environments' set_training_progress and info["train_progress"]) and policy files store
+    (TaskConfig.training_progress): the fraction done / total of the run's environment steps,
+    in [0, 1]. Counting updates instead gives the same fraction, each update being the same
+    number of steps. `done` may be traced (xp=jax.numpy); `total` is a count of the run."""
+    return xp.clip(xp.asarray(done) / max(total, 1), 0.0, 1.0)
