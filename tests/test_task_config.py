@@ -49,6 +49,19 @@ def test_speed_limit_is_5_for_the_first_half_then_rises_in_steps():
     assert default_task_config(training_progress=0.7).speed_limit_mps() == config.speed_limit_mps(0.7)
 
 
+def test_training_progress_is_the_fraction_of_the_run_done_in_numpy_and_jax():
+    import jax.numpy as jnp
+
+    from mjquad.task.curriculum import training_progress
+
+    # One definition for the environments and the policy files: steps done / the run's steps.
+    assert float(training_progress(64, 256)) == 0.25
+    assert float(training_progress(300, 256)) == 1.0  # a run may overshoot its last update
+    assert float(training_progress(0, 0)) == 0.0
+    # Counted in updates (the JAX trainer), traced: the same fraction, in float32.
+    assert float(training_progress(jnp.float32(3), 12, jnp)) == 0.25
+
+
 def test_variants_switch_depth_and_yaw_constraint():
     assert default_task_config().uses_depth and default_task_config().constrains_yaw
     no_depth = default_task_config(observation="no_depth")

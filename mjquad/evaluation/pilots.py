@@ -33,7 +33,8 @@ from mjquad.world.specs import UnknownEnvIdError, get_spec
 
 
 class PilotError(ValueError):
-    """A pilot name that is neither a baseline nor a readable policy file."""
+    """A pilot name that is neither a baseline nor a readable policy file, or a policy file
+    whose stored task config or platform cannot be read or used as asked."""
 
 
 class Pilot(Protocol):

@@ -74,7 +74,9 @@ class TaskConfig:
     v_min_mps: float = 0.5  # lower soft speed limit
     # Upper soft speed limit v_max by training progress in [0, 1] (set by the trainer).
     speed_limit_schedule: tuple = DEFAULT_SPEED_LIMIT_SCHEDULE
-    training_progress: float = 0.0  # fraction of training done, drives speed_limit_schedule
+    # Fraction of the run's steps done (mjquad.task.curriculum.training_progress), which drives
+    # speed_limit_schedule; a policy file's stored config holds the run's at its export.
+    training_progress: float = 0.0
     # Cap of the excess speed |v| - v_max in the exponent of the too-fast velocity penalty
     # (eq. 4.10): r_V <= 10^cap. The thesis leaves it unbounded (see mjquad/task/reward.py).
     velocity_penalty_max_excess_mps: float = 1.0
