@@ -3,8 +3,9 @@ backends, the held-out evaluation.
 
 What is tested and why:
 - generation (mjquad.scene.random_forest): a seed fixes a variant exactly; the track keeps its
-  promised clearances (waypoints and start >= waypoint_clearance_m from every trunk surface,
-  every guiding-path segment >= planner_min_clearance_m from the exact SDF, sampled every 5 cm),
+  promised clearances (waypoints and start >= collision radius + waypoint_margin_m from every
+  trunk surface, every guiding-path segment >= radius + planner_min_margin_m from the exact
+  SDF, sampled every 5 cm),
   the waypoints lie on the path, counts stay within the distribution's ranges;
 - the planner's 2.5-D grid (planning_sdf) equals the exact 3-D bake of the same primitives at
   every voxel at and above the ground, where the planner searches;
@@ -151,10 +152,11 @@ def test_tracks_keep_their_clearances_and_ranges(bank):
                             _distance_to_polyline(track.waypoint_positions, path).max())
         np.testing.assert_allclose(np.linalg.norm(track.waypoint_directions, axis=-1), 1.0,
                                    atol=1e-12)
-    assert worst_waypoint_gap >= DIST.waypoint_clearance_m  # measured 1.0026 (removal rule)
+    radius = PLATFORM.collision_radius_m
+    assert worst_waypoint_gap >= radius + DIST.waypoint_margin_m  # measured 1.0026 (removal rule)
     # Measured 0.408 over the 64 variants; the planner's own check runs on its 0.2 m grid, so
     # allow 1 cm below the promised 0.35 m for the exact SDF between its samples.
-    assert worst_segment_sdf >= DIST.planner_min_clearance_m - 0.01
+    assert worst_segment_sdf >= radius + DIST.planner_min_margin_m - 0.01
     assert worst_on_path < 1e-9  # measured 0: the waypoints are path vertices
     lo, hi = DIST.waypoint_count_range
     assert lo <= min(waypoint_counts) and max(waypoint_counts) <= hi
@@ -608,25 +610,30 @@ def test_a_baseline_flies_each_unseen_forest_on_its_own_plan():
 SCHEDULE = [[0.0, 5.0], [0.5, 7.5], [0.625, 10.0]]
 
 
-def _policy(env_config, metadata):
+def _policy(env_config, metadata, format_version=2):
     return Policy(layers=[(np.zeros((34, 4)), np.zeros(4))], activation="relu",
                   log_std=np.zeros(4), obs_mean=np.zeros(34), obs_var=np.ones(34),
-                  env_config=env_config, metadata=metadata)
+                  env_config=env_config, metadata=metadata, format_version=format_version)
 
 
 def test_trained_speed_limit(tmp_path):
-    pilot = PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE}, {"training_progress": 0.6}),
-                        name="p")
+    # Format 2: the stored TaskConfig's schedule at its own training progress.
+    stored = {"speed_limit_schedule": SCHEDULE, "training_progress": 0.6}
+    pilot = PolicyPilot(_policy(stored, {}), name="p")
     assert trained_speed_limit(pilot) == 7.5
-    saved = _policy({"speed_limit_schedule": SCHEDULE, "observation": "depth"},
-                    {"training_progress": 0.6}).save(tmp_path / "p.npz")
+    saved = _policy({**stored, "observation": "depth"}, {}).save(tmp_path / "p.npz")
     assert trained_speed_limit(PolicyPilot(Policy.load(saved))) == 7.5  # through JSON
     # The curriculum's own lookup at the same progress (starts inclusive).
     config = TaskConfig(speed_limit_schedule=tuple(map(tuple, SCHEDULE)))
     for progress in (0.0, 0.49, 0.5, 0.624, 0.625, 1.0):
-        pilot = PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE},
-                                    {"training_progress": progress}))
+        pilot = PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE,
+                                     "training_progress": progress}, {}))
         assert trained_speed_limit(pilot) == config.speed_limit_mps(progress)
+    # Format 1 (the shipped files) kept the progress in the metadata.
+    old = _policy({"speed_limit_schedule": SCHEDULE}, {"training_progress": 0.6}, format_version=1)
+    assert trained_speed_limit(PolicyPilot(old)) == 7.5
+    assert trained_speed_limit(PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE}, {},
+                                                   format_version=1))) is None
     assert trained_speed_limit(PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE}, {}))) is None
     assert trained_speed_limit(PolicyPilot(_policy({}, {"training_progress": 0.6}))) is None
     assert trained_speed_limit(HoverPilot()) is None
