@@ -79,6 +79,13 @@ def _add_generalize(subparsers) -> None:
                              "(default) or MixedRandom (leaning trunks, ceilings, any heading)")
     parser.add_argument("--tracks", nargs="*", default=[], help="further tracks to fly")
     parser.add_argument("--track-runs", type=int, default=10, help="runs per track (default 10)")
+    parser.add_argument("--polynomial-speeds", type=float, nargs="*", default=[],
+                        metavar="V", help="also fly the polynomial baseline slowed to each mean "
+                                          "speed V m/s (polynomial@V) on the same worlds: the "
+                                          "classical planner at the speeds the policies reach")
+    parser.add_argument("--plot", type=Path, help="success rate against mean speed, one marker "
+                                                  "per policy and a line for the polynomial "
+                                                  "speeds, per evaluation set (PNG)")
     _add_seed_out_threads(parser, "folder for generalization.md and .csv")
     parser.set_defaults(func=run_generalize)
 
@@ -87,12 +94,17 @@ def run_generalize(args) -> int:
     from mjquad.evaluation.generalize import (generalization_table, markdown_rows,
                                               write_generalization)
 
-    rows = generalization_table(args.policy, args.forests, args.forest_runs, args.tracks,
+    pilots = list(args.policy) + [f"polynomial@{speed:g}" for speed in args.polynomial_speeds]
+    rows = generalization_table(pilots, args.forests, args.forest_runs, args.tracks,
                                 args.track_runs, seed=args.seed, nthread=args.threads,
                                 processes=os.cpu_count(), family=args.family)
     print(markdown_rows(rows), end="")
     if args.out is not None:
         print("wrote " + ", ".join(str(path) for path in write_generalization(args.out, rows)))
+    if args.plot is not None:
+        from mjquad.evaluation.plots import success_against_speed_figure
+
+        print(f"wrote {success_against_speed_figure(rows, args.plot)}")
     return 0
 
 

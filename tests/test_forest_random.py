@@ -661,3 +661,21 @@ def test_the_cache_returns_the_drawn_variant_and_redraws_a_damaged_file():
     redrawn = cached_forest_variant(seed)
     np.testing.assert_array_equal(redrawn.trunk_xy_m, fresh.trunk_xy_m)
     np.testing.assert_array_equal(np.load(path)["trunk_xy_m"], fresh.trunk_xy_m)  # replaced
+
+
+def test_speed_sweep_flies_the_polynomial_at_each_mean_speed_and_plots(tmp_path, capsys):
+    from mjquad.cli import main
+
+    plot = tmp_path / "sweep.png"
+    assert main(["generalize", "--policy", "polynomial", "--forests", "1",
+                 "--polynomial-speeds", "3", "--plot", str(plot), "--out", str(tmp_path)]) == 0
+    with (tmp_path / "generalization.csv").open() as handle:
+        rows = {row["pilot"]: row for row in csv.DictReader(handle)}
+    assert list(rows) == ["polynomial", "polynomial@3"]
+    # The same forest, once at the fastest feasible plan and once slowed to 3 m/s mean
+    # (measured 2.99 m/s; uncapped 5.2-7 m/s on the held-out forests).
+    assert float(rows["polynomial@3"]["mean_speed_mps"]) == pytest.approx(3.0, rel=0.02)
+    assert float(rows["polynomial"]["mean_speed_mps"]) > 4.0
+    assert rows["polynomial@3"]["success_rate"] == "1.0"
+    assert plot.stat().st_size > 10_000
+    assert f"wrote {plot}" in capsys.readouterr().out

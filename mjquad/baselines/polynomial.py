@@ -50,6 +50,10 @@ class PolynomialSettings:
     # (mjquad.track.clearances says why this value).
     clearance_margin_m: float = clearances.TRAJECTORY_MARGIN_M
     refinements: int = 6  # knot-insertion rounds where the plan comes too close to obstacles
+    # At most this mean speed (m/s) along the plan: the fastest feasible plan is slowed by one
+    # more time-scale factor where it is faster. The baseline of a speed sweep flies the same
+    # path at each mean speed the policies reach (mjquad generalize --polynomial-speeds).
+    mean_speed_cap_mps: float | None = None
 
 
 @dataclass(frozen=True)
@@ -184,6 +188,17 @@ def fastest_feasible_scale(polynomial: PiecewisePolynomial, platform: Platform,
     return float(high)
 
 
+def mean_speed_scale(polynomial: PiecewisePolynomial, settings: PolynomialSettings) -> float:
+    """The time-scale factor at which the trajectory's mean speed (the mean of |v| over time,
+    i.e. its length over its duration) is settings.mean_speed_cap_mps."""
+    if not settings.mean_speed_cap_mps > 0:
+        raise ValueError(f"PolynomialSettings field 'mean_speed_cap_mps' = "
+                         f"{settings.mean_speed_cap_mps!r}: must be a speed > 0 m/s")
+    times = np.arange(0.0, polynomial.duration_s, settings.check_dt_s)
+    speed = np.linalg.norm(polynomial.evaluate(times, 1), axis=-1)
+    return float(np.mean(speed)) / settings.mean_speed_cap_mps
+
+
 def heading_profile(polynomial: PiecewisePolynomial, start_yaw_rad: float, dt_s: float):
     """Heading along the horizontal velocity (held while slow). Returns (times, yaw, yaw rate)."""
     times = np.arange(0.0, polynomial.duration_s + dt_s, dt_s)
@@ -225,6 +240,8 @@ def plan_polynomial(track: Track, platform: Platform,
         middles = 0.5 * (arclengths[:-1] + arclengths[1:])[unsafe]
         arclengths = np.sort(np.concatenate([arclengths, middles]))
     scale = fastest_feasible_scale(nominal, platform, settings)
+    if settings.mean_speed_cap_mps is not None:
+        scale = max(scale, mean_speed_scale(nominal, settings))
     polynomial = nominal.time_scaled(scale)
     if start_speed > 0:
         # A moving start fixes the start velocity, which a rescaled plan would change: replan.
@@ -236,11 +253,12 @@ def plan_polynomial(track: Track, platform: Platform,
 class PolynomialPilot:
     """Flies a planned minimum-snap trajectory with the SE(3) controller (full state)."""
 
-    name = "polynomial"
     observation = "privileged"  # cheapest observation; the pilot reads the physics state
 
     def __init__(self, settings: PolynomialSettings = PolynomialSettings(),
                  gains: SE3Gains = SE3Gains()):
+        cap = settings.mean_speed_cap_mps
+        self.name = "polynomial" if cap is None else f"polynomial@{cap:g}"
         self.settings = settings
         self.gains = gains
         self.plan: PlannedTrajectory | None = None

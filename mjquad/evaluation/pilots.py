@@ -17,12 +17,13 @@ version's), and its stored platform.
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 
-from mjquad.baselines import BASELINES
+from mjquad.baselines import BASELINES, PolynomialPilot, PolynomialSettings
 from mjquad.policy import Policy
 from mjquad.quad.params import Platform, PlatformConfigError, load_platform, platform_from_dict
 from mjquad.task.config import (ObservationVariant, RewardCoefficients, TaskConfig,
@@ -80,9 +81,12 @@ class PolicyPilot:
 
 
 def load_pilot(spec: str) -> Pilot:
-    """A baseline by name (see mjquad.baselines.BASELINES) or a policy .npz file by path."""
+    """A baseline by name (see mjquad.baselines.BASELINES), "polynomial@V" for the polynomial
+    baseline slowed to a mean speed of at most V m/s, or a policy .npz file by path."""
     if spec in BASELINES:
         return BASELINES[spec]()
+    if spec.startswith("polynomial@"):
+        return PolynomialPilot(PolynomialSettings(mean_speed_cap_mps=_mean_speed(spec)))
     path = Path(spec)
     if not path.is_file():
         raise PilotError(f"'{spec}' is neither a baseline ({', '.join(BASELINES)}) nor an "
@@ -98,6 +102,18 @@ LEGACY_TASK_SETTINGS = frozenset({
     "depth_fov_deg", "depth_pitch_deg", "visible_point_step_m", "visible_point_max_ahead_m",
     "visible_point_los_step_m", "visible_line_clearance_m", "v_min_mps", "path_search_behind_m",
     "path_search_ahead_m", "over_speed", "speed_limit_schedule", "reward"})
+
+
+def _mean_speed(spec: str) -> float:
+    text = spec.removeprefix("polynomial@")
+    try:
+        speed = float(text)
+    except ValueError:
+        speed = math.nan
+    if not (math.isfinite(speed) and speed > 0):
+        raise PilotError(f"'{spec}': the mean speed after 'polynomial@' must be a number of m/s "
+                         f"> 0, got {text!r}")
+    return speed
 
 
 def policy_task_version(policy: Policy) -> str:

@@ -182,3 +182,36 @@ def robustness_figure(rows, output_path) -> Path:
     figure.savefig(output_path, dpi=100)
     plt.close(figure)
     return output_path
+
+
+def success_against_speed_figure(rows, output_path) -> Path:
+    """Success rate against mean speed (over all runs), one panel per evaluation set of `rows`
+    (mjquad.evaluation.generalize.generalization_table): a marker per policy, labelled with
+    its name, and the time-scaled polynomial baseline (pilots polynomial@V) as one line."""
+    sets = list(dict.fromkeys(row.evaluation_set for row in rows))
+    figure, panels = plt.subplots(1, len(sets), figsize=(5.5 * len(sets), 4.2), squeeze=False)
+    for panel, name in zip(panels[0], sets):
+        chosen = [row for row in rows if row.evaluation_set == name]
+        baseline = sorted((row for row in chosen if row.pilot.startswith("polynomial@")),
+                          key=lambda row: row.mean_speed_mps)
+        if baseline:
+            panel.plot([row.mean_speed_mps for row in baseline],
+                       [row.success_rate for row in baseline], "k--o",
+                       label="polynomial, time-scaled")
+        for index, row in enumerate(r for r in chosen if not r.pilot.startswith("polynomial@")):
+            label = Path(row.pilot).stem if row.pilot.endswith(".npz") else row.pilot
+            panel.plot([row.mean_speed_mps], [row.success_rate], "s", color=f"C{index % 10}",
+                       label=label)
+        panel.set_ylim(-0.05, 1.05)
+        panel.set_xlim(left=0.0)
+        panel.set_xlabel("mean speed [m/s]")
+        panel.set_ylabel("success rate")
+        panel.set_title(name, fontsize=9)
+        panel.grid(alpha=0.3)
+        panel.legend(fontsize=7, loc="lower left")
+    figure.tight_layout()
+    output_path = Path(output_path)
+    output_path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(output_path, dpi=100)
+    plt.close(figure)
+    return output_path
