@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjquad.backends.mjx_rays import BOUND_MARGIN_M, MIN_VALUE, ray_plane
+from mjquad.backends.ray_geometry import BOUND_MARGIN_M, MIN_VALUE, ray_plane
 from mjquad.backends.trunk_rays import _roots
 from mjquad.task.mixed_obstacles import ObstacleSet, box_distances, capsule_distances
 

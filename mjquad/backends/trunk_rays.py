@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjquad.backends.mjx_rays import BOUND_MARGIN_M, MIN_VALUE, ray_plane
+from mjquad.backends.ray_geometry import BOUND_MARGIN_M, MIN_VALUE, ray_plane
 from mjquad.task.obstacles import TrunkSet
 
 
