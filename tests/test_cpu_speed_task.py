@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 import mjquad.backends.mujoco_cpu as mujoco_cpu
-import mjquad.sdf.grid as grid
 from mjquad.backends.mujoco_cpu import MjQuadVectorEnv
 from mjquad.task.checkpoints import CheckpointStore, record_checkpoints
 from mjquad.task.observation import pool_depths
@@ -121,10 +120,9 @@ def test_cpu_rollout_equals_the_numpy_expressions_bit_for_bit(monkeypatch):
     task_step = mujoco_cpu.task_step
 
     def plain_task_step(*args, **kwargs):
-        kwargs.update(nthread=1, checkpoints_in_place=False)
+        kwargs.update(nthread=1, checkpoints_in_place=False, compiled=False)
         return task_step(*args, **kwargs)
 
-    monkeypatch.setattr(grid, "_visible_point_function", False)
     monkeypatch.setattr(mujoco_cpu, "task_step", plain_task_step)
     plain, plain_store = rollout()
     assert sum(int(np.sum(r)) for r in fast[3::4]) > 10  # episodes ended and were reset

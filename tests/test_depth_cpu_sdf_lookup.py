@@ -11,12 +11,7 @@ import mjquad.sdf.grid as grid
 
 def numpy_expression(values, origin, spacing_m, points):
     """sdf_value with the compiled path switched off."""
-    saved = grid._trilinear_function
-    grid._trilinear_function = False
-    try:
-        return grid.sdf_value(values, origin, spacing_m, points)
-    finally:
-        grid._trilinear_function = saved
+    return grid.sdf_value(values, origin, spacing_m, points, compiled=False)
 
 
 def rough_grid(rng, shape):

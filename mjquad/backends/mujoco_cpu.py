@@ -14,8 +14,9 @@ The rays go to mjquad.backends.static_rays (C; the obstacles' bounds computed on
 ray-geom functions): a distance within the depth range equals mj_ray's exactly, and a hit beyond
 the range reads -1 like a miss (the task maps both to the range). In a world with per-track
 trunks (MjQuad-ForestRandom-v0: every track its own forest) they go to
-mjquad.backends.trunk_rays (NumPy, the same functions) against each env's current track; with
-per-track obstacles of any pose (MjQuad-MixedRandom) to mjquad.backends.obstacle_rays.
+mjquad.backends.trunk_ray_caster (C, the numbers of the NumPy reference
+mjquad.backends.trunk_rays) against each env's current track; with per-track obstacles of any
+pose (MjQuad-MixedRandom) to mjquad.backends.obstacle_rays (NumPy). The backend imports no JAX.
 
 `MjQuadEnv` steps one mujoco.MjData with mj_step. `MjQuadVectorEnv` steps N simulations of the
 drone-only physics_model on a mujoco.batch.Batch thread pool (GIL released) with Batch.step,
@@ -44,7 +45,7 @@ from gymnasium.vector.utils import batch_space
 from mjquad.backends.cpu_library import cpu_library
 from mjquad.backends.static_rays import StaticRayCaster
 from mjquad.backends.obstacle_rays import cast_obstacle_rays
-from mjquad.backends.trunk_rays import cast_trunk_rays
+from mjquad.backends.trunk_ray_caster import TrunkRayCaster
 from mjquad.quad.controller import normalized_to_ctbr
 from mjquad.quad.model import quad_index
 from mjquad.task.checkpoints import (
@@ -58,6 +59,7 @@ from mjquad.task.config import TaskConfig
 from mjquad.task.dynamics_randomization import NUM_UNIFORMS, draw_dynamics, nominal_dynamics
 from mjquad.task.latency import delayed_actions, initial_action_buffer
 from mjquad.task.mixed_obstacles import ObstacleSet
+from mjquad.task.obstacles import TrunkSet
 from mjquad.task.observation import observation_size, rotation_matrix_from_quaternion
 from mjquad.task.reward import REWARD_TERMS
 from mjquad.task.sensors import depth_image, draw_sensor_noise, sense
@@ -255,6 +257,9 @@ class CpuTaskRunner:
         self.dynamics = nominal_dynamics(self.num_envs)
         self.from_checkpoint = np.zeros(self.num_envs, dtype=bool)
         self.physics_state = None
+        trunks = world.context.trunks
+        self.trunk_rays = (TrunkRayCaster(trunks, self.config.depth_max_range_m, self.nthread)
+                           if isinstance(trunks, TrunkSet) else None)
 
     def seed(self, seeds: Sequence[int | None]) -> None:
         self.rngs = [np.random.default_rng(seed) for seed in seeds]
@@ -284,12 +289,14 @@ class CpuTaskRunner:
         if not self.config.uses_depth:
             return np.full((n, 144), -1.0)
         rotation = rotation_matrix_from_quaternion(physics.quaternion)  # (n, 3, 3)
+        if self.trunk_rays is not None:
+            return self.trunk_rays.cast_body(track_id, physics.position_m, rotation,
+                                             self.world.context.ray_directions_body)
         trunks = self.world.context.trunks
         if trunks is not None:
             directions = np.einsum("nij,rj->nri", rotation, self.world.context.ray_directions_body)
-            cast = cast_obstacle_rays if isinstance(trunks, ObstacleSet) else cast_trunk_rays
-            depths, _, _ = cast(trunks, track_id, physics.position_m, directions,
-                                self.config.depth_max_range_m)
+            depths, _, _ = cast_obstacle_rays(trunks, track_id, physics.position_m, directions,
+                                              self.config.depth_max_range_m)
             return depths
         # The caster turns the body-frame directions itself (per env, inside its threads).
         return self.physics.cast_body(physics.position_m, rotation,

@@ -8,9 +8,10 @@ border, so it reads the border value (the world beyond the grid is treated like 
 The query functions are written once for NumPy and JAX (`xp=numpy` or `xp=jax.numpy`): they use
 only indexing and elementwise operations, accept any leading batch dimensions, and are jittable
 and vmappable. With NumPy, `sdf_value` on a float32 grid and float64 points runs the same
-arithmetic compiled (trilinear.c, bit-identical results, ~5x faster) when the package is built,
+arithmetic compiled (trilinear.c, bit-identical results, ~5x faster),
 and `furthest_visible_point_compiled` walks the task's lines of sight to the guiding path through
-the field (line_of_sight.c, the same point as the array expression).
+the field (line_of_sight.c, the same point as the array expression). A missing library raises
+mjquad.sdf.compiled.SdfLibraryError; `compiled=False` asks for the array expression.
 
 Collision test (thesis §3.5, eq. 3.19): the drone collides when `sdf_value(position) < r`, with
 `r` the radius of the sphere that encloses the drone.
@@ -28,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from mjquad.fileio import UnreadableFileError, atomic_write, read_npz
+from mjquad.sdf.compiled import sdf_function
 
 FILE_FORMAT_VERSION = 1
 # Stored values may be float16 to keep shipped files small; the relative rounding error of
@@ -74,61 +76,35 @@ def _lerp(low, high, t):
     return low + t * (high - low)
 
 
-_SDF_LIBRARY_PATTERN = "libmjquad_sdf*.so"
-_sdf_library = None  # the compiled library once loaded; False if it is missing
-# The compiled functions once looked up; False if missing (or switched off, e.g. by a test).
+_GRID_ARGTYPES = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p,
+                  ctypes.c_double]  # values, nx, ny, nz, origin, spacing
+# The compiled functions once looked up (None: not yet).
 _trilinear_function = None
 _visible_point_function = None
 
 
-def _compiled_library():
-    """The built libmjquad_sdf (trilinear.c, line_of_sight.c), or None when the package was not
-    built."""
-    global _sdf_library
-    if _sdf_library is None:
-        candidates = sorted(Path(__file__).resolve().parent.glob(_SDF_LIBRARY_PATTERN))
-        _sdf_library = ctypes.CDLL(str(candidates[-1])) if candidates else False
-    return _sdf_library or None
-
-
-_GRID_ARGTYPES = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p,
-                  ctypes.c_double]  # values, nx, ny, nz, origin, spacing
-
-
-def _compiled_function(name: str, argtypes):
-    """Function `name` of the library with its signature declared (returns void), or False."""
-    library = _compiled_library()
-    function = getattr(library, name, None) if library is not None else None
-    if function is None:
-        return False
-    function.argtypes = _GRID_ARGTYPES + argtypes
-    function.restype = None
-    return function
-
-
 def _compiled_trilinear():
-    """mjq_sdf_trilinear from the built library, or None when the package was not built."""
+    """mjq_sdf_trilinear from the built library; raises SdfLibraryError naming the file when it
+    is missing."""
     global _trilinear_function
     if _trilinear_function is None:
         pointer = ctypes.c_void_p
-        _trilinear_function = _compiled_function("mjq_sdf_trilinear",
-                                                 [pointer, ctypes.c_ssize_t, pointer])
-    return _trilinear_function or None
+        _trilinear_function = sdf_function("mjq_sdf_trilinear",
+                                           _GRID_ARGTYPES + [pointer, ctypes.c_ssize_t, pointer])
+    return _trilinear_function
 
 
 def _compiled_visible_point():
-    """mjq_furthest_visible_point from the built library, or None when the package was not
-    built."""
+    """mjq_furthest_visible_point from the built library; raises SdfLibraryError naming the
+    file when it is missing."""
     global _visible_point_function
     if _visible_point_function is None:
         pointer, integer, double = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
-        _visible_point_function = _compiled_function(
+        _visible_point_function = sdf_function(
             "mjq_furthest_visible_point",
-            [pointer] * 8 + [integer, ctypes.c_ssize_t, double, integer, integer, double,
-                             pointer, integer])
-        if _visible_point_function:
-            _visible_point_function.restype = ctypes.c_int
-    return _visible_point_function or None
+            _GRID_ARGTYPES + [pointer] * 8 + [integer, ctypes.c_ssize_t, double, integer, integer,
+                                              double, pointer, integer], integer)
+    return _visible_point_function
 
 
 # Proof bounds of the grids the line-of-sight walk has seen: id(values) -> (weak reference to
@@ -144,13 +120,11 @@ def _proof_bounds(values: np.ndarray, spacing_m: float) -> np.ndarray:
     cached = _proof_bounds_cache.get(key)
     if cached is not None and cached[0]() is values:
         return cached[1]
-    library = _compiled_library()
+    proof_bounds = sdf_function("mjq_sdf_proof_bounds",
+                                [ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                                 ctypes.c_double, ctypes.c_void_p])
     bounds = np.empty(4, dtype=np.float64)
-    library.mjq_sdf_proof_bounds.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int,
-                                             ctypes.c_int, ctypes.c_double, ctypes.c_void_p]
-    library.mjq_sdf_proof_bounds.restype = None
-    library.mjq_sdf_proof_bounds(values.ctypes.data, *values.shape, float(spacing_m),
-                                 bounds.ctypes.data)
+    proof_bounds(values.ctypes.data, *values.shape, float(spacing_m), bounds.ctypes.data)
     for stale in [k for k, (ref, _) in _proof_bounds_cache.items() if ref() is None]:
         del _proof_bounds_cache[stale]
     _proof_bounds_cache[key] = (weakref.ref(values), bounds)
@@ -169,13 +143,13 @@ def _compiled_grid(values, origin):
 
 def _sdf_value_compiled(values, origin, spacing_m, points):
     """sdf_value for NumPy arrays through trilinear.c, or None where it does not apply (another
-    dtype than float32 values and float64 points, or the library is not built)."""
-    function = _compiled_trilinear()
+    dtype than float32 values and float64 points). Raises SdfLibraryError when the library is
+    missing."""
     grid = _compiled_grid(values, origin)
-    if function is None or grid is None or not (
-            isinstance(points, np.ndarray) and points.dtype == np.float64
-            and points.shape[-1:] == (3,)):
+    if grid is None or not (isinstance(points, np.ndarray) and points.dtype == np.float64
+                            and points.shape[-1:] == (3,)):
         return None
+    function = _compiled_trilinear()
     values, origin = grid
     flat_points = np.ascontiguousarray(points).reshape(-1, 3)  # (P, 3)
     count = flat_points.shape[0]
@@ -212,13 +186,14 @@ def furthest_visible_point_compiled(values, origin, spacing_m, paths, path_id, v
     proves clear (line_of_sight.c). Runs on up to nthread threads (the viewers split between
     them, at least _MIN_VIEWERS_PER_THREAD each). `values` must not change in place once used
     here (its bounds are computed once). None where the compiled walk does not apply (other
-    dtypes or shapes, a path id out of range, or the library not built).
+    dtypes or shapes, a path id out of range); raises SdfLibraryError naming the file when the
+    library is missing.
     """
     function = _compiled_visible_point()
     grid = _compiled_grid(values, origin)
     arrays = _float64_arrays(viewers_m, arclength_m, paths.seg_start, paths.seg_vec,
                              paths.seg_len, paths.cum_len)
-    if (function is None or grid is None or arrays is None or np.ndim(clearance_m) != 0
+    if (grid is None or arrays is None or np.ndim(clearance_m) != 0
             or not values.flags.c_contiguous):  # a copy would cost more than it saves
         return None
     viewers_m, arclength_m, seg_start, seg_vec, seg_len, cum_len = arrays
@@ -247,9 +222,13 @@ def furthest_visible_point_compiled(values, origin, spacing_m, paths, path_id, v
     return out
 
 
-def sdf_value(values, origin, spacing_m, points, xp=np):
-    """Trilinearly interpolated signed distance (m) at `points` (..., 3) (m); returns (...,)."""
-    if xp is np:
+def sdf_value(values, origin, spacing_m, points, xp=np, compiled: bool = True):
+    """Trilinearly interpolated signed distance (m) at `points` (..., 3) (m); returns (...,).
+
+    With NumPy, float32 values and float64 points are looked up by trilinear.c (the same bits;
+    SdfLibraryError if the package was not built) unless compiled=False asks for the array
+    expression."""
+    if xp is np and compiled:
         compiled = _sdf_value_compiled(values, origin, spacing_m, points)
         if compiled is not None:
             return compiled

@@ -26,6 +26,7 @@
 #include <stddef.h>
 #include <stdlib.h>
 
+#include "path_point.h"
 #include "thread_split.h"
 
 void mjq_sdf_trilinear(const float* values, int nx, int ny, int nz, const double origin[3],
@@ -153,28 +154,6 @@ static int line_is_free(const VisibilityJob* job, const double start[3], const d
   return 1;
 }
 
-// np.clip(x, lo, hi) for lo <= hi: x itself when NaN or within, and -0.0 stays -0.0.
-static double clip(double x, double lo, double hi) {
-  return x < lo ? lo : (x > hi ? hi : x);
-}
-
-// The path point at arclength s (geometry.py's _point_at_clipped_arclength for one sample, s
-// already clipped to the path): the segment holds the inner vertices at or before s.
-static void point_at(const VisibilityJob* job, int path, double s, double point[3]) {
-  const double* cum = job->cum_len + (ptrdiff_t)(job->nseg + 1) * path;
-  int index = 0;
-  for (int i = 1; i < job->nseg; i++) {
-    index += s >= cum[i];
-  }
-  const ptrdiff_t segment = (ptrdiff_t)job->nseg * path + index;
-  const double length = job->seg_len[segment];
-  // _safe_divide: 0 where the segment has no length.
-  const double t = clip(length > 0 ? (s - cum[index]) / length : 0.0, 0.0, 1.0);
-  for (int c = 0; c < 3; c++) {
-    point[c] = job->seg_start[3 * segment + c] + t * job->seg_vec[3 * segment + c];
-  }
-}
-
 static void* furthest_visible_of_job(void* arg) {
   const VisibilityJob* job = (const VisibilityJob*)arg;
   Lookup* by_sample = malloc(sizeof(Lookup) * (size_t)(job->nsample + 1));
@@ -190,8 +169,9 @@ static void* furthest_visible_of_job(void* arg) {
     // samples_ahead: arclength + k * step, clipped to [0, path length].
     const double path_length = job->cum_len[(ptrdiff_t)(job->nseg + 1) * path + job->nseg];
     for (int k = 0; k < job->ntarget; k++) {
-      const double s = clip(job->arclength[i] + job->step * (double)k, 0.0, path_length);
-      point_at(job, path, s, targets + 3 * k);
+      const double s = mjq_clip(job->arclength[i] + job->step * (double)k, 0.0, path_length);
+      mjq_path_point(job->seg_start, job->seg_vec, job->seg_len, job->cum_len, job->nseg, path,
+                     s, targets + 3 * k);
     }
     for (int j = 0; j <= job->nsample; j++) {
       by_sample[j].known = 0;

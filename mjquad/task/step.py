@@ -6,7 +6,10 @@ observation, the reward and its terms, the end-of-episode flags and the updated 
 `begin_episodes` does the same for the first observation after a reset. Both take the array
 module `xp` (numpy or jax.numpy), work on a leading batch dimension N and are jittable: the
 config is static (Python values), everything else is arrays. With NumPy the search for the
-furthest visible path point runs compiled (mjquad/sdf/line_of_sight.c), with the same result.
+furthest visible path point and the SDF run compiled, with the same result: through the scene's
+grid (mjquad/sdf/line_of_sight.c, trilinear.c) or past each environment's own trunks
+(mjquad/sdf/trunk_sight.c); `compiled=False` asks for the array expressions (the reference the
+tests compare with), and a missing library raises mjquad.compiled.CompiledLibraryError.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from mjquad.sdf.grid import furthest_visible_point_compiled, sdf_value
+from mjquad.sdf.trunk_sight import trunks_furthest_visible_point, trunks_sdf_compiled
 from mjquad.task.checkpoints import (
     CheckpointStore,
     EpisodeStart,
@@ -25,7 +29,7 @@ from mjquad.task.checkpoints import (
 )
 from mjquad.task.config import TaskConfig
 from mjquad.task.mixed_obstacles import ObstacleSet, obstacles_sdf
-from mjquad.task.obstacles import trunk_set_as, trunks_sdf
+from mjquad.task.obstacles import TrunkSet, trunk_set_as, trunks_sdf
 from mjquad.task.observation import (
     build_observation,
     pool_depths,
@@ -99,14 +103,18 @@ class StepResult(NamedTuple):
     info: dict  # further per-environment diagnostics, each (N,)
 
 
-def context_sdf(context: TaskContext, track_id, points, xp=np):
+def context_sdf(context: TaskContext, track_id, points, xp=np, compiled: bool = True):
     """Signed distance (m) to the obstacles of each environment's track at points (N, ..., 3):
-    the scene's grid, or the track's own trunks (context.trunks). track_id: (N,) int."""
+    the scene's grid, or the track's own trunks (context.trunks). track_id: (N,) int.
+    compiled: with NumPy, the grid's and the trunks' compiled lookups (the same numbers)."""
     if isinstance(context.trunks, ObstacleSet):
         return obstacles_sdf(context.trunks, track_id, points, xp)
     if context.trunks is not None:
+        if xp is np and compiled and isinstance(context.trunks, TrunkSet):
+            return trunks_sdf_compiled(context.trunks, track_id, points)
         return trunks_sdf(context.trunks, track_id, points, xp)
-    return sdf_value(context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, points, xp)
+    return sdf_value(context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, points, xp,
+                     compiled=compiled)
 
 
 def _path_search_range(config: TaskConfig, bank: TrackBank, track_id, next_waypoint,
@@ -124,7 +132,7 @@ def _path_search_range(config: TaskConfig, bank: TrackBank, track_id, next_waypo
 
 
 def _guidance(config: TaskConfig, context: TaskContext, track_id, next_waypoint, position_m,
-              furthest_arclength_m, xp, nthread=1):
+              furthest_arclength_m, xp, nthread=1, compiled=True):
     """Closest guiding-path point in the search range (_path_search_range) and the furthest
     visible one, for each environment."""
     path = track_path(context.bank, track_id)  # (N, Pmax, ...)
@@ -132,7 +140,7 @@ def _guidance(config: TaskConfig, context: TaskContext, track_id, next_waypoint,
                                 furthest_arclength_m, xp)
     _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp, search)
     visible_m = None
-    if xp is np and context.trunks is None:
+    if xp is np and compiled and (context.trunks is None or isinstance(context.trunks, TrunkSet)):
         visible_m = _furthest_visible_point_compiled(config, context, track_id, position_m,
                                                      arclength_m, nthread)
     if visible_m is None:
@@ -140,7 +148,7 @@ def _guidance(config: TaskConfig, context: TaskContext, track_id, next_waypoint,
             path,
             position_m,
             arclength_m,
-            lambda points: context_sdf(context, track_id, points, xp),
+            lambda points: context_sdf(context, track_id, points, xp, compiled),
             visibility_clearance_m(config, context),
             config.visible_point_step_m,
             config.visible_point_max_ahead_m,
@@ -154,11 +162,17 @@ def _furthest_visible_point_compiled(config: TaskConfig, context: TaskContext, t
                                      position_m, arclength_m, nthread: int):
     """furthest_visible_point for NumPy arrays through the compiled line-of-sight walk, which
     stops at the first blocked line (the array version samples every line): the same point bit
-    for bit. None where the compiled walk does not apply (see furthest_visible_point_compiled)."""
+    for bit, through the scene's grid or past the tracks' own trunks (context.trunks a TrunkSet).
+    None where the grid's walk does not apply (see furthest_visible_point_compiled)."""
     step_m, max_ahead_m = config.visible_point_step_m, config.visible_point_max_ahead_m
     # The target and line sample counts as samples_ahead and furthest_visible_point fix them.
     num_targets = int(math.ceil(max_ahead_m / step_m)) + 1
     los_samples = int(math.ceil(max_ahead_m / (config.visible_point_los_step_m or step_m))) + 1
+    if context.trunks is not None:
+        return trunks_furthest_visible_point(
+            context.trunks, context.bank.path, track_id, position_m, arclength_m,
+            float(visibility_clearance_m(config, context)), step_m, num_targets, los_samples,
+            nthread)
     return furthest_visible_point_compiled(
         context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, context.bank.path,
         track_id, position_m, arclength_m, visibility_clearance_m(config, context), step_m,
@@ -197,19 +211,20 @@ def _observe(config: TaskConfig, context: TaskContext, physics: PhysicsState, ro
 
 
 def begin_episodes(config: TaskConfig, context: TaskContext, start: EpisodeStart,
-                   depths_m, speed_limit_mps, xp=np, *, nthread: int = 1):
+                   depths_m, speed_limit_mps, xp=np, *, nthread: int = 1, compiled: bool = True):
     """Task state and first observation of episodes starting at `start`.
 
     depths_m: (N, 144) ray distances at the start state (ignored without depth);
     speed_limit_mps: () or (N,) v_max for these episodes; nthread: threads of the compiled
-    line-of-sight walk (NumPy only).
+    line-of-sight walk (NumPy only); compiled: False for the array expressions (NumPy only).
     Returns (TaskState, observation (N, obs size)).
     """
     physics = PhysicsState(start.position_m, start.quaternion, start.velocity_mps,
                            start.body_rates_radps, start.rotor_speeds_radps)
     rotation = rotation_matrix_from_quaternion(physics.quaternion, xp)
     arclength_m, _, visible_m = _guidance(config, context, start.track_id, start.next_waypoint,
-                                          physics.position_m, start.arclength_m, xp, nthread)
+                                          physics.position_m, start.arclength_m, xp, nthread,
+                                          compiled)
     next_waypoint_m, _ = _next_waypoint_position(context.bank, start.track_id, start.next_waypoint,
                                                  xp)
     observation, _, _ = _observe(config, context, physics, rotation, next_waypoint_m, visible_m,
@@ -229,8 +244,8 @@ def begin_episodes(config: TaskConfig, context: TaskContext, start: EpisodeStart
 
 def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physics: PhysicsState,
               depths_m, checkpoints: CheckpointStore, store_uniform, xp=np,
-              physics_ok=None, *, nthread: int = 1,
-              checkpoints_in_place: bool = False) -> StepResult:
+              physics_ok=None, *, nthread: int = 1, checkpoints_in_place: bool = False,
+              compiled: bool = True) -> StepResult:
     """Advance the task by one control step after the backend's physics substeps.
 
     depths_m: (N, 144) ray distances (m, -1 for no hit) cast at the new state;
@@ -241,7 +256,9 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
     non-finite state).
     nthread: threads of the compiled line-of-sight walk (NumPy only);
     checkpoints_in_place: write the checkpoint store's rows into the given arrays instead of a
-    copy of them, for a caller that keeps only the returned store (NumPy only).
+    copy of them, for a caller that keeps only the returned store (NumPy only);
+    compiled: False for the array expressions of the SDF and the visible-point search instead of
+    their compiled versions (the same numbers; NumPy only).
     """
     bank = context.bank
     track_id = state.track_id
@@ -250,7 +267,7 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
     # from sliding backwards step by step (along a hairpin's other leg, say).
     arclength_m, distance_m, visible_m = _guidance(config, context, track_id, state.next_waypoint,
                                                    physics.position_m, state.furthest_arclength_m,
-                                                   xp, nthread)
+                                                   xp, nthread, compiled)
 
     # Waypoint passing (eq. 3.20), only while a waypoint is left.
     waypoint_m, waypoint_index = _next_waypoint_position(bank, track_id, state.next_waypoint, xp)
@@ -270,7 +287,7 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
         finite = finite & physics_ok
     termination = termination_flags(
         position_m=physics.position_m,
-        sdf_at_position_m=context_sdf(context, track_id, physics.position_m, xp),
+        sdf_at_position_m=context_sdf(context, track_id, physics.position_m, xp, compiled),
         collision_radius_m=context.collision_radius_m,
         distance_to_path_m=distance_m,
         d_gp_max_m=config.d_gp_max_m,
