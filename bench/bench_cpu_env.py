@@ -32,6 +32,7 @@ import types
 
 import numpy as np
 
+from bench_json import emit_figure
 from mjquad.backends.mujoco_cpu import MjQuadEnv, MjQuadVectorEnv
 
 
@@ -155,11 +156,13 @@ def main():
     args = parser.parse_args()
     world = _world(args)
     print(f"env: {'MjQuad-ForestRandom-v0, %d variants' % args.forest_random if world else 'forest_0'}")
+    scene = f"forest_random{args.forest_random}" if world else "forest_0"
     print(f"CPU cores visible: {os.cpu_count()}, load average (1 min) before: "
           f"{os.getloadavg()[0]:.2f}")
     if not args.skip_single:
         rate, core_us = bench_single(args.seconds, args.repeats, world)
         print(f"single env:                 {rate:8.0f} env-steps/s  ({core_us:6.1f} core-us/step)")
+        emit_figure(f"cpu_env.{scene}.single", rate, "env-steps/s")
     for num_envs in args.num_envs:
         for nthread in args.threads:
             rate, core_us, split = bench_batched(num_envs, nthread, args.seconds, args.repeats,
@@ -167,6 +170,10 @@ def main():
             parts = ", ".join(f"{name} {value:.1f}" for name, value in split.items())
             print(f"batched N={num_envs:5d} threads={nthread}: {rate:8.0f} env-steps/s  "
                   f"({core_us:6.1f} core-us/step; us per env: {parts})")
+            name = f"cpu_env.{scene}.batched.n{num_envs}.t{nthread}"
+            emit_figure(name, rate, "env-steps/s")
+            for part, value in split.items():
+                emit_figure(f"{name}.{part}", value, "us/env")
     print(f"load average (1 min) after: {os.getloadavg()[0]:.2f}")
 
 

@@ -18,6 +18,7 @@ import mujoco.batch
 import numpy as np
 
 import mjquad
+from bench_json import emit_figure
 from mjquad.quad.model import build_model, quad_index
 from mjquad.quad.params import load_platform
 from mjquad.task.config import default_task_config
@@ -94,9 +95,12 @@ def main(argv=None) -> int:
     single = bench_single(model, platform, args.seconds, substeps)
     print(f"one env (mj_step loop):        {single:12,.0f} control steps/s "
           f"({single * substeps:,.0f} mj_step/s)")
+    emit_figure(f"cpu_physics.substeps{substeps}.single", single, "control-steps/s")
     batched = bench_batch(model, platform, args.seconds, args.nsim, args.nthread, substeps)
     print(f"mujoco.batch nsim {args.nsim}, {args.nthread} threads: {batched:12,.0f} control steps/s "
           f"({batched * substeps:,.0f} mj_step/s)")
+    emit_figure(f"cpu_physics.substeps{substeps}.batch.nsim{args.nsim}.t{args.nthread}", batched,
+                "control-steps/s")
     return 0
 
 

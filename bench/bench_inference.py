@@ -15,6 +15,7 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from bench_json import emit_figure  # noqa: E402
 from mjquad.policy import Policy  # noqa: E402
 
 
@@ -47,6 +48,8 @@ def main():
     median_us, p99_us = np.percentile(timings_s, [50, 99]) * 1e6
     print(f"policy act on 1 core: median {median_us:.1f} us, p99 {p99_us:.1f} us, mean {timings_s.mean() * 1e6:.1f} us "
           f"({args.calls} calls, obs {policy.obs_size}, action {policy.action_size})")
+    emit_figure("inference.numpy.median", median_us, "us/action")
+    emit_figure("inference.numpy.p99", p99_us, "us/action")
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 import onnxruntime  # noqa: E402
 
+from bench_json import emit_figure  # noqa: E402
 from mjquad.onnx_export import export_onnx  # noqa: E402
 from mjquad.paths import policies_dir  # noqa: E402
 from mjquad.policy import Policy  # noqa: E402
@@ -52,6 +53,8 @@ def report(name: str, timings_s: np.ndarray) -> None:
     median_us, p99_us = np.percentile(timings_s, [50, 99]) * 1e6
     print(f"{name:>12} on 1 core: median {median_us:.1f} us, p99 {p99_us:.1f} us, "
           f"mean {timings_s.mean() * 1e6:.1f} us ({len(timings_s)} calls)")
+    emit_figure(f"inference_onnx.{name}.median", median_us, "us/action")
+    emit_figure(f"inference_onnx.{name}.p99", p99_us, "us/action")
 
 
 def main():

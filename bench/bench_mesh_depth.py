@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from bench_mjx_env import measure, versions  # bench/ is the script's folder
+from bench_json import emit_figure, jax_device
 
 
 def parse_args():
@@ -81,6 +82,8 @@ def report(name, env, build_s, rows):
     for row in rows:
         print(f"  envs {row['envs']:>7d}  compile {row['compile_s']:7.1f} s  run "
               f"{row['run_s']:8.3f} s  {row['steps_per_s']:10.4g} steps/s", flush=True)
+        emit_figure(f"mesh_depth.{name}.n{row['envs']}", row["steps_per_s"], "env-steps/s",
+                    jax_device())
 
 
 def main():
@@ -115,6 +118,8 @@ def main():
     for mesh, twin in zip(results["mesh"], results["capsules"]):
         print(f"envs {mesh['envs']:>7d}: mesh / capsules = "
               f"{mesh['steps_per_s'] / twin['steps_per_s']:.2f} x (target >= 0.5 at 16,384)")
+        emit_figure(f"mesh_depth.mesh_over_capsules.n{mesh['envs']}",
+                    mesh["steps_per_s"] / twin["steps_per_s"], "ratio", jax_device())
 
 
 if __name__ == "__main__":

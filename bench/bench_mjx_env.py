@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from bench_json import emit_figure, jax_device
 from mjquad.backends.mjx import make_env
 
 
@@ -130,6 +131,9 @@ def main():
         print(f"{row['envs']:>12d}  {row['compile_s']:>12.1f}  {row['run_s']:>12.3f}  "
               f"{row['steps_per_s']:>12.4g}  {row['episodes_finished_per_step']:>12.4f}  "
               f"{row['state_mib']:>12.1f}", flush=True)
+        name = f"mjx_env.{args.env_id}.{args.observation}.n{num_envs}"
+        emit_figure(name, row["steps_per_s"], "env-steps/s", jax_device())
+        emit_figure(f"{name}.compile", row["compile_s"], "s", jax_device())
 
 
 if __name__ == "__main__":
