@@ -6,7 +6,8 @@
    only borrows setuptools' compiler driver). The CPU backend's helpers (ray casting against the
    static scene and against per-track trunks, a zero clock for MuJoCo's timers,
    mjquad/backends/*.c) and the compiled SDF lookups (trilinear values, lines of sight through a
-   grid and past per-track trunks, mjquad/sdf/*.c) are built the same way and loaded with ctypes.
+   grid and past per-track trunks, mjquad/sdf/*.c) and two steps of the task's array math
+   (mjquad/task/task_math.c) are built the same way and loaded with ctypes.
 2. models/, tracks/ and policies/ live at the top of the repository (the design fixes that layout);
    a wheel carries copies of them under mjquad/_data/ so an installed package finds them too.
 3. train/ is installed as the leaf package mjquad_train, so `mjquad train` works from a wheel.
@@ -80,9 +81,18 @@ sdf_lookup = Extension(
     libraries=["m"],
 )
 
+# The task's per-step array math for NumPy batches (closest path point, depth pooling); no FMA
+# contraction, for the same reason.
+task_math = Extension(
+    "mjquad.task.libmjquad_task",
+    sources=["mjquad/task/task_math.c"],
+    extra_compile_args=["-O2", "-std=c11", "-Wall", "-Wextra", "-ffp-contract=off"],
+    libraries=["m"],
+)
+
 setup(
     packages=find_packages(include=["mjquad", "mjquad.*"]) + ["mjquad_train"],
     package_dir={"mjquad_train": "train"},
-    ext_modules=[ctbr_plugin, cpu_backend, sdf_lookup],
+    ext_modules=[ctbr_plugin, cpu_backend, sdf_lookup, task_math],
     cmdclass={"build_py": BuildPyWithData},
 )

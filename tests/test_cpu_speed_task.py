@@ -1,7 +1,9 @@
 """The faster task math gives the same numbers: the O(N) checkpoint-store write (NumPy copy, NumPy
 in place, JAX jit) equals the whole-store masked write, the gather-based depth pooling equals
-block-by-block pooling, and a batched CPU rollout with the compiled line-of-sight walk and the
-in-place store equals one on the NumPy expressions bit for bit."""
+block-by-block pooling, the compiled closest path point and depth pooling (task_math.c) equal
+their NumPy expressions bit for bit (NaN inputs, empty search ranges and ties included), and a
+batched CPU rollout with the compiled paths (the line-of-sight walk, the SDF lookups, task_math.c)
+and the in-place store equals one on the NumPy expressions bit for bit."""
 
 import jax
 import jax.numpy as jnp
@@ -11,7 +13,62 @@ import pytest
 import mjquad.backends.mujoco_cpu as mujoco_cpu
 from mjquad.backends.mujoco_cpu import MjQuadVectorEnv
 from mjquad.task.checkpoints import CheckpointStore, record_checkpoints
-from mjquad.task.observation import pool_depths
+from mjquad.task.compiled import closest_point_on_paths, pool_depths_world
+from mjquad.task.observation import BLOCK_RAYS, pool_depths
+from mjquad.task.world import load_task_world
+from mjquad.track.geometry import closest_point_on_path, path_arrays
+
+
+def random_paths(rng, num_paths=5, num_points=9):
+    """Paths of num_points vertices, some with repeated vertices (zero-length segments)."""
+    points = np.cumsum(rng.normal(0.0, 2.0, (num_paths, num_points, 3)), axis=1)
+    points[1, 3] = points[1, 2]
+    points[2, 5:] = points[2, 4]
+    return path_arrays(points)
+
+
+def test_compiled_closest_point_equals_the_numpy_expression():
+    rng = np.random.default_rng(10)
+    paths = random_paths(rng)
+    count = 2000
+    path_id = rng.integers(0, 5, count)
+    points = rng.normal(0.0, 6.0, (count, 3))
+    points[:4] = np.nan
+    points[4:8] = paths.points[path_id[4:8], 2]  # on a vertex: ties between two segments
+    lo = rng.uniform(-5.0, 30.0, count)
+    hi = lo + rng.uniform(-2.0, 10.0, count)  # some empty ranges (hi < lo)
+    hi[8:12] = np.nan
+    for search in ((lo, hi), None, (lo, np.inf)):
+        want = closest_point_on_path(track_path_of(paths, path_id), points, np, search)
+        got = closest_point_on_paths(paths, path_id, points, search)
+        for ours, theirs in zip(got, want):
+            np.testing.assert_array_equal(ours, theirs)
+
+
+def track_path_of(paths, path_id):
+    return type(paths)(*(field[path_id] for field in paths))
+
+
+def test_compiled_pooling_equals_the_numpy_expression():
+    context = load_task_world(["forest_0"]).context
+    rng = np.random.default_rng(11)
+    count = 500
+    depths = rng.uniform(-3.0, 12.0, (count, 144))
+    depths[rng.random((count, 144)) < 0.3] = -1.0
+    depths[:, 0] = depths[:, 1]  # ties inside a block
+    depths[3, 5] = np.nan
+    depths[4, :] = np.nan
+    quaternion = rng.normal(size=(count, 4))
+    from mjquad.task.observation import rotation_matrix_from_quaternion
+
+    rotation = rotation_matrix_from_quaternion(quaternion / np.linalg.norm(
+        quaternion, axis=-1, keepdims=True))
+    pooled, body = pool_depths(depths, context.ray_directions_body, 10.0)
+    world = np.sum(rotation[..., None, :, :] * body[..., None, :], axis=-1)
+    got = pool_depths_world(depths, BLOCK_RAYS, context.ray_directions_body, 10.0, rotation)
+    for ours, theirs in zip(got, (pooled, body, world)):
+        np.testing.assert_array_equal(ours, theirs)
+    assert np.isnan(got[0][3]).sum() == 1 and np.isnan(got[0][4]).all()
 
 
 def masked_write(store, track_id, checkpoint_index, store_uniform, probability, allowed, state,

@@ -8,7 +8,8 @@ module `xp` (numpy or jax.numpy), work on a leading batch dimension N and are ji
 config is static (Python values), everything else is arrays. With NumPy the search for the
 furthest visible path point and the SDF run compiled, with the same result: through the scene's
 grid (mjquad/sdf/line_of_sight.c, trilinear.c) or past each environment's own trunks
-(mjquad/sdf/trunk_sight.c); `compiled=False` asks for the array expressions (the reference the
+(mjquad/sdf/trunk_sight.c), and so do the closest path point and the depth pooling
+(mjquad/task/task_math.c); `compiled=False` asks for the array expressions (the reference the
 tests compare with), and a missing library raises mjquad.compiled.CompiledLibraryError.
 """
 
@@ -30,7 +31,9 @@ from mjquad.task.checkpoints import (
 from mjquad.task.config import TaskConfig
 from mjquad.task.mixed_obstacles import ObstacleSet, obstacles_sdf
 from mjquad.task.obstacles import TrunkSet, trunk_set_as, trunks_sdf
+from mjquad.task.compiled import closest_point_on_paths, pool_depths_world
 from mjquad.task.observation import (
+    BLOCK_RAYS,
     build_observation,
     pool_depths,
     rotation_matrix_from_quaternion,
@@ -135,17 +138,22 @@ def _guidance(config: TaskConfig, context: TaskContext, track_id, next_waypoint,
               furthest_arclength_m, xp, nthread=1, compiled=True):
     """Closest guiding-path point in the search range (_path_search_range) and the furthest
     visible one, for each environment."""
-    path = track_path(context.bank, track_id)  # (N, Pmax, ...)
     search = _path_search_range(config, context.bank, track_id, next_waypoint,
                                 furthest_arclength_m, xp)
-    _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp, search)
+    fast = xp is np and compiled and _is_float64(position_m, context.bank.path.seg_vec)
+    if fast:
+        _, arclength_m, distance_m = closest_point_on_paths(context.bank.path, track_id,
+                                                            position_m, search)
+    else:
+        path = track_path(context.bank, track_id)  # (N, Pmax, ...)
+        _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp, search)
     visible_m = None
     if xp is np and compiled and (context.trunks is None or isinstance(context.trunks, TrunkSet)):
         visible_m = _furthest_visible_point_compiled(config, context, track_id, position_m,
                                                      arclength_m, nthread)
     if visible_m is None:
         visible_m = furthest_visible_point(
-            path,
+            track_path(context.bank, track_id),
             position_m,
             arclength_m,
             lambda points: context_sdf(context, track_id, points, xp, compiled),
@@ -197,12 +205,21 @@ def _next_waypoint_position(bank: TrackBank, track_id, next_waypoint, xp):
     return bank.waypoint_positions_m[track_id, index], index
 
 
+def _is_float64(*arrays) -> bool:
+    return all(isinstance(a, np.ndarray) and a.dtype == np.float64 for a in arrays)
+
+
 def _observe(config: TaskConfig, context: TaskContext, physics: PhysicsState, rotation,
-             next_waypoint_m, visible_m, depths_m, xp):
+             next_waypoint_m, visible_m, depths_m, xp, compiled=True):
     """Observation and pooled depth directions (world frame) for the current state."""
-    pooled, directions_body = pool_depths(
-        depths_m, context.ray_directions_body, config.depth_max_range_m, xp)
-    directions_world = xp.sum(rotation[..., None, :, :] * directions_body[..., None, :], axis=-1)
+    if xp is np and compiled and _is_float64(depths_m, rotation):
+        pooled, _, directions_world = pool_depths_world(
+            depths_m, BLOCK_RAYS, context.ray_directions_body, config.depth_max_range_m, rotation)
+    else:
+        pooled, directions_body = pool_depths(
+            depths_m, context.ray_directions_body, config.depth_max_range_m, xp)
+        directions_world = xp.sum(rotation[..., None, :, :] * directions_body[..., None, :],
+                                  axis=-1)
     observation = build_observation(
         config.observation, physics.position_m, rotation, physics.velocity_mps,
         next_waypoint_m, visible_m, pooled, xp)
@@ -228,7 +245,7 @@ def begin_episodes(config: TaskConfig, context: TaskContext, start: EpisodeStart
     next_waypoint_m, _ = _next_waypoint_position(context.bank, start.track_id, start.next_waypoint,
                                                  xp)
     observation, _, _ = _observe(config, context, physics, rotation, next_waypoint_m, visible_m,
-                                 depths_m, xp)
+                                 depths_m, xp, compiled)
     num_envs = physics.position_m.shape[0]
     state = TaskState(
         track_id=start.track_id,
@@ -303,7 +320,7 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
 
     next_waypoint_m, _ = _next_waypoint_position(bank, track_id, next_waypoint, xp)
     observation, pooled, directions_world = _observe(
-        config, context, physics, rotation, next_waypoint_m, visible_m, depths_m, xp)
+        config, context, physics, rotation, next_waypoint_m, visible_m, depths_m, xp, compiled)
 
     speed_mps = xp.linalg.norm(physics.velocity_mps, axis=-1)
     furthest_arclength_m = xp.maximum(state.furthest_arclength_m, arclength_m)
