@@ -4,7 +4,8 @@
    as a shared library against the headers and libmujoco that the mujoco-core wheel ships, and is
    loaded at run time with mujoco.mj_loadPluginLibrary (it is not a Python extension module, it
    only borrows setuptools' compiler driver). The CPU backend's helpers (ray casting against the
-   static scene and against per-track trunks, a zero clock for MuJoCo's timers,
+   static scene and against per-track trunks, one uniform from each env's NumPy Generator, a
+   zero clock for MuJoCo's timers,
    mjquad/backends/*.c) and the compiled SDF lookups (trilinear values, lines of sight through a
    grid and past per-track trunks, mjquad/sdf/*.c) and two steps of the task's array math
    (mjquad/task/task_math.c) are built the same way and loaded with ctypes.
@@ -62,7 +63,7 @@ ctbr_plugin = Extension(
 cpu_backend = Extension(
     "mjquad.backends.libmjquad_cpu",
     sources=["mjquad/backends/static_rays.c", "mjquad/backends/trunk_rays.c",
-             "mjquad/backends/zero_clock.c"],
+             "mjquad/backends/uniform_draws.c", "mjquad/backends/zero_clock.c"],
     include_dirs=[os.path.join(mujoco_dir, "include"), "mjquad/csrc"],
     depends=["mjquad/csrc/thread_split.h"],
     extra_compile_args=["-O3", "-std=c11", "-Wall", "-Wextra", "-ffp-contract=off"],

@@ -3,7 +3,8 @@ in place, JAX jit) equals the whole-store masked write, the gather-based depth p
 block-by-block pooling, the compiled closest path point and depth pooling (task_math.c) equal
 their NumPy expressions bit for bit (NaN inputs, empty search ranges and ties included), and a
 batched CPU rollout with the compiled paths (the line-of-sight walk, the SDF lookups, task_math.c)
-and the in-place store equals one on the NumPy expressions bit for bit."""
+and the in-place store equals one on the NumPy expressions bit for bit; the compiled draw of
+one uniform per environment equals Generator.random()."""
 
 import jax
 import jax.numpy as jnp
@@ -189,3 +190,20 @@ def test_cpu_rollout_equals_the_numpy_expressions_bit_for_bit(monkeypatch):
         np.testing.assert_array_equal(ours, theirs)
     # Some checkpoints were stored along the way.
     assert np.any(fast_store.velocity_mps != 0.0)
+
+
+def test_compiled_uniform_draws_equal_generator_random():
+    from mjquad.backends.uniform_draws import UniformDraws
+
+    seeds = [3, 5, 3, None, 123456789]
+    ours = [np.random.default_rng(s if s is not None else 7) for s in seeds]
+    theirs = [np.random.default_rng(s if s is not None else 7) for s in seeds]
+    draws = UniformDraws(ours)
+    for step in range(50):
+        np.testing.assert_array_equal(draws.draw(), [rng.random() for rng in theirs])
+        if step % 7 == 0:  # other draws in between keep both streams in step
+            for a, b in zip(ours, theirs):
+                np.testing.assert_array_equal(a.normal(size=3), b.normal(size=3))
+                assert a.integers(0, 10) == b.integers(0, 10)
+    for a, b in zip(ours, theirs):
+        assert a.bit_generator.state == b.bit_generator.state

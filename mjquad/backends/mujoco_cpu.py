@@ -46,6 +46,7 @@ from mjquad.backends.cpu_library import cpu_library
 from mjquad.backends.static_rays import StaticRayCaster
 from mjquad.backends.obstacle_rays import cast_obstacle_rays
 from mjquad.backends.trunk_ray_caster import TrunkRayCaster
+from mjquad.backends.uniform_draws import UniformDraws
 from mjquad.quad.controller import normalized_to_ctbr
 from mjquad.quad.model import quad_index
 from mjquad.task.checkpoints import (
@@ -237,7 +238,7 @@ class CpuTaskRunner:
         self.physics = physics
         self.num_envs = physics.num_envs
         self.nthread = physics.nthread  # for the task's compiled lookups
-        self.rngs = [np.random.default_rng(seed) for seed in seeds]
+        self.seed(seeds)
         # A fixed store (world.fixed_checkpoints) is one row that every environment reads.
         self.checkpoints = initial_checkpoint_store(
             world.bank, 1 if world.fixed_checkpoints else self.num_envs,
@@ -263,6 +264,7 @@ class CpuTaskRunner:
 
     def seed(self, seeds: Sequence[int | None]) -> None:
         self.rngs = [np.random.default_rng(seed) for seed in seeds]
+        self._store_uniforms = UniformDraws(self.rngs)
 
     def set_training_progress(self, progress: float) -> None:
         """Speed limit of the episodes that start from now on (§4.3 schedule)."""
@@ -370,7 +372,7 @@ class CpuTaskRunner:
         physics = self.physics.read()
         depths = self._depths(physics, self.state.track_id)
         self.depths_m = np.array(depths)
-        store_uniform = np.array([rng.random() for rng in self.rngs])
+        store_uniform = self._store_uniforms.draw()  # rngs[i].random() for every env i
         # The runner keeps only the returned store, so its rows are written in place.
         store = None if self.world.fixed_checkpoints else self.checkpoints
         result = task_step(self.config, self.world.context, self.state, physics, depths,
