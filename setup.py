@@ -4,10 +4,10 @@
    as a shared library against the headers and libmujoco that the mujoco-core wheel ships, and is
    loaded at run time with mujoco.mj_loadPluginLibrary (it is not a Python extension module, it
    only borrows setuptools' compiler driver). The CPU backend's helpers (ray casting against the
-   static scene and against per-track trunks, one uniform from each env's NumPy Generator, a
+   static scene and against per-track obstacles, one uniform from each env's NumPy Generator, a
    zero clock for MuJoCo's timers,
    mjquad/backends/*.c) and the compiled SDF lookups (trilinear values, lines of sight through a
-   grid and past per-track trunks, mjquad/sdf/*.c) and two steps of the task's array math
+   grid and past per-track obstacles, mjquad/sdf/*.c) and two steps of the task's array math
    (mjquad/task/task_math.c) are built the same way and loaded with ctypes.
 2. models/, tracks/ and policies/ live at the top of the repository (the design fixes that layout);
    a wheel carries copies of them under mjquad/_data/ so an installed package finds them too.
@@ -63,9 +63,10 @@ ctbr_plugin = Extension(
 cpu_backend = Extension(
     "mjquad.backends.libmjquad_cpu",
     sources=["mjquad/backends/static_rays.c", "mjquad/backends/trunk_rays.c",
-             "mjquad/backends/uniform_draws.c", "mjquad/backends/zero_clock.c"],
+             "mjquad/backends/obstacle_rays.c", "mjquad/backends/uniform_draws.c",
+             "mjquad/backends/zero_clock.c"],
     include_dirs=[os.path.join(mujoco_dir, "include"), "mjquad/csrc"],
-    depends=["mjquad/csrc/thread_split.h"],
+    depends=["mjquad/csrc/thread_split.h", "mjquad/csrc/obstacle_distance.h"],
     extra_compile_args=["-O3", "-std=c11", "-Wall", "-Wextra", "-ffp-contract=off"],
     extra_objects=[os.path.join(mujoco_dir, "libmujoco.so.4.0.1")],
     extra_link_args=["-Wl,-rpath,$ORIGIN/../../mujoco", "-pthread"],
@@ -74,9 +75,11 @@ cpu_backend = Extension(
 # No FMA contraction: the lookups must round exactly as the NumPy expressions they replace.
 sdf_lookup = Extension(
     "mjquad.sdf.libmjquad_sdf",
-    sources=["mjquad/sdf/trilinear.c", "mjquad/sdf/line_of_sight.c", "mjquad/sdf/trunk_sight.c"],
+    sources=["mjquad/sdf/trilinear.c", "mjquad/sdf/line_of_sight.c", "mjquad/sdf/trunk_sight.c",
+             "mjquad/sdf/obstacle_sight.c"],
     include_dirs=["mjquad/csrc"],
-    depends=["mjquad/csrc/thread_split.h", "mjquad/csrc/path_point.h"],
+    depends=["mjquad/csrc/thread_split.h", "mjquad/csrc/path_point.h",
+             "mjquad/csrc/sight_walk.h", "mjquad/csrc/obstacle_distance.h"],
     extra_compile_args=["-O2", "-std=c11", "-Wall", "-Wextra", "-ffp-contract=off"],
     extra_link_args=["-pthread"],  # the line-of-sight search splits environments over threads
     libraries=["m"],

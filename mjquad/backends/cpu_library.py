@@ -1,7 +1,7 @@
 """The compiled helpers of the MuJoCo CPU backend, loaded through ctypes.
 
-The package build compiles static_rays.c, trunk_rays.c, uniform_draws.c and zero_clock.c into
-libmjquad_cpu*.so next to this module (a plain shared library against the wheel's libmujoco, like
+The package build compiles static_rays.c, trunk_rays.c, obstacle_rays.c, uniform_draws.c and
+zero_clock.c into libmjquad_cpu*.so next to this module (a plain shared library against the wheel's libmujoco, like
 the CTBR plugin). ctypes releases the GIL for the length of each call.
 """
 
@@ -44,6 +44,10 @@ def cpu_library(search_dir=None) -> ctypes.CDLL:
         library_function(library, "mjq_cast_trunk_rays",
                          [pointer, pointer, integer, double, pointer, integer, integer, pointer,
                           pointer, pointer, double, pointer, integer], integer)
+        library_function(library, "mjq_cast_obstacle_rays",
+                         [pointer, pointer, pointer, integer, pointer, pointer, pointer, integer,
+                          pointer, pointer, integer, integer, pointer, pointer, pointer, double,
+                          pointer, integer], integer)
         library_function(library, "mjq_next_doubles", [pointer, ctypes.c_ssize_t, pointer], None)
         library_function(library, "mjq_zero_clock", [], double)
     except CompiledLibraryError as error:

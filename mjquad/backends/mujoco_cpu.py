@@ -14,9 +14,10 @@ The rays go to mjquad.backends.static_rays (C; the obstacles' bounds computed on
 ray-geom functions): a distance within the depth range equals mj_ray's exactly, and a hit beyond
 the range reads -1 like a miss (the task maps both to the range). In a world with per-track
 trunks (MjQuad-ForestRandom-v0: every track its own forest) they go to
-mjquad.backends.trunk_ray_caster (C, the numbers of the NumPy reference
-mjquad.backends.trunk_rays) against each env's current track; with per-track obstacles of any
-pose (MjQuad-MixedRandom) to mjquad.backends.obstacle_rays (NumPy). The backend imports no JAX.
+mjquad.backends.procedural_rays (C, the numbers of the NumPy reference
+mjquad.backends.trunk_rays) against each env's current track, and so do they with per-track
+obstacles of any pose (MjQuad-MixedRandom; NumPy reference mjquad.backends.obstacle_rays). The
+backend imports no JAX.
 
 `MjQuadEnv` steps one mujoco.MjData with mj_step. `MjQuadVectorEnv` steps N simulations of the
 drone-only physics_model on a mujoco.batch.Batch thread pool (GIL released) with Batch.step,
@@ -44,8 +45,7 @@ from gymnasium.vector.utils import batch_space
 
 from mjquad.backends.cpu_library import cpu_library
 from mjquad.backends.static_rays import StaticRayCaster
-from mjquad.backends.obstacle_rays import cast_obstacle_rays
-from mjquad.backends.trunk_ray_caster import TrunkRayCaster
+from mjquad.backends.procedural_rays import ObstacleRayCaster, TrunkRayCaster
 from mjquad.backends.uniform_draws import UniformDraws
 from mjquad.quad.controller import normalized_to_ctbr
 from mjquad.quad.model import quad_index
@@ -258,9 +258,14 @@ class CpuTaskRunner:
         self.dynamics = nominal_dynamics(self.num_envs)
         self.from_checkpoint = np.zeros(self.num_envs, dtype=bool)
         self.physics_state = None
-        trunks = world.context.trunks
-        self.trunk_rays = (TrunkRayCaster(trunks, self.config.depth_max_range_m, self.nthread)
-                           if isinstance(trunks, TrunkSet) else None)
+        # Depth against each track's own obstacles (the procedural worlds), else the scene's.
+        trunks, caster = world.context.trunks, None
+        if isinstance(trunks, TrunkSet):
+            caster = TrunkRayCaster
+        elif isinstance(trunks, ObstacleSet):
+            caster = ObstacleRayCaster
+        self.trunk_rays = (None if caster is None else
+                           caster(trunks, self.config.depth_max_range_m, self.nthread))
 
     def seed(self, seeds: Sequence[int | None]) -> None:
         self.rngs = [np.random.default_rng(seed) for seed in seeds]
@@ -294,12 +299,6 @@ class CpuTaskRunner:
         if self.trunk_rays is not None:
             return self.trunk_rays.cast_body(track_id, physics.position_m, rotation,
                                              self.world.context.ray_directions_body)
-        trunks = self.world.context.trunks
-        if trunks is not None:
-            directions = np.einsum("nij,rj->nri", rotation, self.world.context.ray_directions_body)
-            depths, _, _ = cast_obstacle_rays(trunks, track_id, physics.position_m, directions,
-                                              self.config.depth_max_range_m)
-            return depths
         # The caster turns the body-frame directions itself (per env, inside its threads).
         return self.physics.cast_body(physics.position_m, rotation,
                                       self.world.context.ray_directions_body)

@@ -7,29 +7,22 @@
 // trunks_sdf does (in double, without FMA contraction: -ffp-contract=off), so a looked-up value
 // equals the NumPy one bit for bit.
 //
-// The walk is line_of_sight.c's, with two savings that keep its result exact:
-// - Per viewer, only the trunks that can come within the clearance of a line of sight are kept.
-//   Every sample lies in the convex hull of the viewer and the targets, so horizontally within
-//   `reach` (the furthest target) of the viewer; a trunk whose axis lies further than
-//   reach + radius + clearance (+ a margin far above rounding) from the viewer is at least the
-//   clearance away from every sample, and leaving it out of the minimum changes no comparison
-//   with the clearance.
-// - The distance to a union of capsules and a half-space is 1-Lipschitz, so a looked-up point q
-//   proves every x with sdf(q) - clearance > |x - q| + slack clear (the slack, 1e-9 m, covers the
-//   rounding of the lookups, far below any clearance that matters). Samples are visited from the
-//   far end of each line, as in line_of_sight.c, so most are proven by an earlier lookup.
-// A sample that is looked up is compared with the clearance as segment_is_free does (NaN counts
-// as blocked), so the point equals the NumPy expression's. Viewers are split over POSIX threads;
-// the caller (ctypes) releases the Python GIL.
+// The walk is sight_walk.h's (1-Lipschitz proofs skip most lookups), and per viewer only the
+// trunks that can come within the clearance of a line of sight are kept: every sample lies in
+// the convex hull of the viewer and the targets, so within `reach` (the furthest target) of the
+// viewer; a trunk whose axis lies horizontally further than reach + radius + clearance (+ a
+// margin far above rounding) from the viewer is at least the clearance away from every sample,
+// and leaving it out of the minimum changes no comparison with the clearance. So the point
+// equals the NumPy expression's. Viewers are split over POSIX threads; the caller (ctypes)
+// releases the Python GIL.
 
 #include <math.h>
 #include <stddef.h>
 #include <stdlib.h>
 
-#include "path_point.h"
+#include "sight_walk.h"
 #include "thread_split.h"
 
-#define PROOF_SLACK 1e-9
 #define CULL_MARGIN 1e-6
 
 // Distance of point p to the ground half-space and to the given trunks (trunk_xy (n, 2),
@@ -96,56 +89,22 @@ typedef struct {
 } TrunkSightJob;
 
 typedef struct {
-  double point[3];
-  double value;
-  int known;
-} Lookup;
-
-typedef struct {
   const double* xy;
   const double* radius;
   const int* kept;
   int nkept;
+  double height;
 } Trunks;
 
-static int proves_clear(const TrunkSightJob* job, const Lookup* lookup, const double x[3]) {
-  if (!lookup->known) {
-    return 0;
-  }
-  const double dx = x[0] - lookup->point[0];
-  const double dy = x[1] - lookup->point[1];
-  const double dz = x[2] - lookup->point[2];
-  return lookup->value - job->clearance > sqrt(dx * dx + dy * dy + dz * dz) + PROOF_SLACK;
-}
-
-static int line_is_free(const TrunkSightJob* job, const Trunks* trunks, const double start[3],
-                        const double end[3], const Lookup* viewer, Lookup* by_sample) {
-  const int nsample = job->nsample;
-  const double delta[3] = {end[0] - start[0], end[1] - start[1], end[2] - start[2]};
-  Lookup on_line = {{0.0, 0.0, 0.0}, 0.0, 0};
-  for (int j = nsample; j >= 1; j--) {
-    const double u = (double)j / (double)nsample;
-    const double sample[3] = {start[0] + u * delta[0], start[1] + u * delta[1],
-                              start[2] + u * delta[2]};
-    if (proves_clear(job, &by_sample[j], sample) || proves_clear(job, &on_line, sample) ||
-        proves_clear(job, viewer, sample)) {
-      continue;
-    }
-    const double value = trunk_distance(trunks->xy, trunks->radius, trunks->kept, trunks->nkept,
-                                        job->height, sample);
-    if (!(value >= job->clearance)) {
-      return 0;
-    }
-    Lookup lookup = {{sample[0], sample[1], sample[2]}, value, 1};
-    by_sample[j] = lookup;
-    on_line = lookup;
-  }
-  return 1;
+static double trunks_distance(const void* world, const double p[3]) {
+  const Trunks* trunks = (const Trunks*)world;
+  return trunk_distance(trunks->xy, trunks->radius, trunks->kept, trunks->nkept, trunks->height,
+                        p);
 }
 
 static void* trunk_sight_of_job(void* arg) {
   const TrunkSightJob* job = (const TrunkSightJob*)arg;
-  Lookup* by_sample = malloc(sizeof(Lookup) * (size_t)(job->nsample + 1));
+  MjqLookup* by_sample = malloc(sizeof(MjqLookup) * (size_t)(job->nsample + 1));
   double* targets = malloc(sizeof(double) * 3 * (size_t)job->ntarget);
   int* kept = malloc(sizeof(int) * (size_t)(job->mtrunk > 0 ? job->mtrunk : 1));
   if (by_sample == NULL || targets == NULL || kept == NULL) {
@@ -155,44 +114,23 @@ static void* trunk_sight_of_job(void* arg) {
     return (void*)1;
   }
   for (ptrdiff_t i = job->begin; i < job->end; i++) {
-    const double* start = job->viewers + 3 * i;
+    const double* viewer = job->viewers + 3 * i;
     const int track = job->track_id[i];
-    const double path_length = job->cum_len[(ptrdiff_t)(job->nseg + 1) * track + job->nseg];
-    double reach_sq = 0.0;
-    for (int k = 0; k < job->ntarget; k++) {
-      const double s = mjq_clip(job->arclength[i] + job->step * (double)k, 0.0, path_length);
-      double* target = targets + 3 * k;
-      mjq_path_point(job->seg_start, job->seg_vec, job->seg_len, job->cum_len, job->nseg, track,
-                     s, target);
-      const double dx = target[0] - start[0], dy = target[1] - start[1];
-      const double d_sq = dx * dx + dy * dy;
-      reach_sq = d_sq > reach_sq ? d_sq : reach_sq;
-    }
-    const double reach = sqrt(reach_sq);
+    const double reach = mjq_place_targets(job->seg_start, job->seg_vec, job->seg_len,
+                                           job->cum_len, job->nseg, track, job->arclength[i],
+                                           job->step, job->ntarget, viewer, targets);
     Trunks trunks = {job->trunk_xy + 2 * (ptrdiff_t)job->mtrunk * track,
-                     job->radius + (ptrdiff_t)job->mtrunk * track, kept, 0};
+                     job->radius + (ptrdiff_t)job->mtrunk * track, kept, 0, job->height};
     for (int m = 0; m < job->mtrunk; m++) {
-      const double dx = start[0] - trunks.xy[2 * m], dy = start[1] - trunks.xy[2 * m + 1];
+      const double dx = viewer[0] - trunks.xy[2 * m], dy = viewer[1] - trunks.xy[2 * m + 1];
       const double far = sqrt(dx * dx + dy * dy) - trunks.radius[m] - reach;
       // NaN (a non-finite viewer) keeps the trunk: nothing is proved then.
       if (!(far >= job->clearance + CULL_MARGIN)) {
         kept[trunks.nkept++] = m;
       }
     }
-    for (int j = 0; j <= job->nsample; j++) {
-      by_sample[j].known = 0;
-    }
-    Lookup viewer = {{start[0], start[1], start[2]},
-                     trunk_distance(trunks.xy, trunks.radius, kept, trunks.nkept, job->height,
-                                    start),
-                     1};
-    int last = job->ntarget - 1;
-    for (int k = 1; k < job->ntarget; k++) {
-      if (!line_is_free(job, &trunks, start, targets + 3 * k, &viewer, by_sample)) {
-        last = k - 1;
-        break;
-      }
-    }
+    MjqSightWalk walk = {trunks_distance, &trunks, job->clearance, job->nsample, by_sample};
+    const int last = mjq_last_visible(&walk, viewer, targets, job->ntarget);
     for (int c = 0; c < 3; c++) {
       job->out[3 * i + c] = targets[3 * last + c];
     }

@@ -96,6 +96,22 @@ def obstacle_set_as(obstacles: ObstacleSet, xp) -> ObstacleSet:
     return ObstacleSet(*(xp.asarray(value) for value in obstacles))
 
 
+def c_arrays(obstacles: ObstacleSet) -> ObstacleSet:
+    """The set's arrays as C-ordered float64 NumPy arrays (no copy for obstacle_set's), for the
+    compiled rays and SDF; raises ValueError when their shapes do not fit together."""
+    arrays = ObstacleSet(*(np.ascontiguousarray(a, dtype=np.float64) for a in obstacles))
+    tracks, caps, boxes = (arrays.capsule_radius_m.shape[0], arrays.capsule_radius_m.shape[-1],
+                           arrays.box_half_m.shape[-2])
+    if (arrays.capsule_radius_m.ndim != 2 or arrays.capsule_start_m.shape != (tracks, caps, 3)
+            or arrays.capsule_end_m.shape != (tracks, caps, 3)
+            or arrays.box_centre_m.shape != (tracks, boxes, 3)
+            or arrays.box_half_m.shape != (tracks, boxes, 3)
+            or arrays.box_cos_sin.shape != (tracks, boxes, 2)
+            or arrays.ceiling_m.shape != (tracks,)):
+        raise ValueError(f"an ObstacleSet of inconsistent shapes: {[a.shape for a in arrays]}")
+    return arrays
+
+
 def capsule_distances(points, start, end, radius, xp=np):
     """Signed distance (..., C) of points (..., 3) to capsules whose axes run from start to end
     ((..., C, 3), broadcast against points[..., None, :]) with radius (..., C). Component by

@@ -7,8 +7,8 @@ observation, the reward and its terms, the end-of-episode flags and the updated 
 module `xp` (numpy or jax.numpy), work on a leading batch dimension N and are jittable: the
 config is static (Python values), everything else is arrays. With NumPy the search for the
 furthest visible path point and the SDF run compiled, with the same result: through the scene's
-grid (mjquad/sdf/line_of_sight.c, trilinear.c) or past each environment's own trunks
-(mjquad/sdf/trunk_sight.c), and so do the closest path point and the depth pooling
+grid (mjquad/sdf/line_of_sight.c, trilinear.c) or past each environment's own obstacles
+(mjquad/sdf/trunk_sight.c, obstacle_sight.c), and so do the closest path point and the depth pooling
 (mjquad/task/task_math.c); `compiled=False` asks for the array expressions (the reference the
 tests compare with), and a missing library raises mjquad.compiled.CompiledLibraryError.
 """
@@ -21,7 +21,12 @@ from typing import NamedTuple
 import numpy as np
 
 from mjquad.sdf.grid import furthest_visible_point_compiled, sdf_value
-from mjquad.sdf.trunk_sight import trunks_furthest_visible_point, trunks_sdf_compiled
+from mjquad.sdf.procedural_sight import (
+    obstacles_furthest_visible_point,
+    obstacles_sdf_compiled,
+    trunks_furthest_visible_point,
+    trunks_sdf_compiled,
+)
 from mjquad.task.checkpoints import (
     CheckpointStore,
     EpisodeStart,
@@ -30,7 +35,7 @@ from mjquad.task.checkpoints import (
 )
 from mjquad.task.config import TaskConfig
 from mjquad.task.mixed_obstacles import ObstacleSet, obstacles_sdf
-from mjquad.task.obstacles import TrunkSet, trunk_set_as, trunks_sdf
+from mjquad.task.obstacles import trunk_set_as, trunks_sdf
 from mjquad.task.compiled import closest_point_on_paths, pool_depths_world
 from mjquad.task.observation import (
     BLOCK_RAYS,
@@ -110,10 +115,13 @@ def context_sdf(context: TaskContext, track_id, points, xp=np, compiled: bool = 
     """Signed distance (m) to the obstacles of each environment's track at points (N, ..., 3):
     the scene's grid, or the track's own trunks (context.trunks). track_id: (N,) int.
     compiled: with NumPy, the grid's and the trunks' compiled lookups (the same numbers)."""
+    fast = xp is np and compiled and _is_float64(points)
     if isinstance(context.trunks, ObstacleSet):
+        if fast:
+            return obstacles_sdf_compiled(context.trunks, track_id, points)
         return obstacles_sdf(context.trunks, track_id, points, xp)
     if context.trunks is not None:
-        if xp is np and compiled and isinstance(context.trunks, TrunkSet):
+        if fast:
             return trunks_sdf_compiled(context.trunks, track_id, points)
         return trunks_sdf(context.trunks, track_id, points, xp)
     return sdf_value(context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, points, xp,
@@ -148,7 +156,7 @@ def _guidance(config: TaskConfig, context: TaskContext, track_id, next_waypoint,
         path = track_path(context.bank, track_id)  # (N, Pmax, ...)
         _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp, search)
     visible_m = None
-    if xp is np and compiled and (context.trunks is None or isinstance(context.trunks, TrunkSet)):
+    if fast:
         visible_m = _furthest_visible_point_compiled(config, context, track_id, position_m,
                                                      arclength_m, nthread)
     if visible_m is None:
@@ -170,17 +178,18 @@ def _furthest_visible_point_compiled(config: TaskConfig, context: TaskContext, t
                                      position_m, arclength_m, nthread: int):
     """furthest_visible_point for NumPy arrays through the compiled line-of-sight walk, which
     stops at the first blocked line (the array version samples every line): the same point bit
-    for bit, through the scene's grid or past the tracks' own trunks (context.trunks a TrunkSet).
+    for bit, through the scene's grid or past the tracks' own obstacles (context.trunks).
     None where the grid's walk does not apply (see furthest_visible_point_compiled)."""
     step_m, max_ahead_m = config.visible_point_step_m, config.visible_point_max_ahead_m
     # The target and line sample counts as samples_ahead and furthest_visible_point fix them.
     num_targets = int(math.ceil(max_ahead_m / step_m)) + 1
     los_samples = int(math.ceil(max_ahead_m / (config.visible_point_los_step_m or step_m))) + 1
     if context.trunks is not None:
-        return trunks_furthest_visible_point(
-            context.trunks, context.bank.path, track_id, position_m, arclength_m,
-            float(visibility_clearance_m(config, context)), step_m, num_targets, los_samples,
-            nthread)
+        walk = (obstacles_furthest_visible_point if isinstance(context.trunks, ObstacleSet)
+                else trunks_furthest_visible_point)
+        return walk(context.trunks, context.bank.path, track_id, position_m, arclength_m,
+                    float(visibility_clearance_m(config, context)), step_m, num_targets,
+                    los_samples, nthread)
     return furthest_visible_point_compiled(
         context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, context.bank.path,
         track_id, position_m, arclength_m, visibility_clearance_m(config, context), step_m,

@@ -1,15 +1,18 @@
-"""The compiled fast paths of MjQuad-ForestRandom-v0 on the CPU give the NumPy references'
-numbers, and a missing library fails loudly.
+"""The compiled fast paths of the procedural worlds on the CPU (MjQuad-ForestRandom-v0's
+trunks, MjQuad-MixedRandom's capsules, boxes and ceilings) give the NumPy references' numbers,
+and a missing library fails loudly.
 
-- mjquad.backends.trunk_ray_caster (trunk_rays.c) against mjquad.backends.trunk_rays
-  (NumPy): bit for bit on the same world directions, on random trunks, rays from anywhere in and
-  around the forest (below the ground, inside trunks, above the tops, straight up and down);
-  with body-frame directions turned in C, within 1e-12 m (measured 1.4e-14 m: the rotation sums
-  its three products in another order than np.einsum).
-- mjquad.sdf.trunk_sight (trunk_sight.c) against mjquad.task.obstacles.trunks_sdf and
-  mjquad.track.geometry.furthest_visible_point: bit for bit, NaN viewers included.
-- the CPU vector env over 16 procedural forests: a rollout with the compiled paths equals, bit
-  for bit apart from the depths' last digits, the same rollout on the NumPy references.
+- mjquad.backends.procedural_rays (trunk_rays.c, obstacle_rays.c) against
+  mjquad.backends.trunk_rays / obstacle_rays (NumPy): bit for bit on the same world directions
+  (the brief's bound was 1e-5 m), on random worlds and rays from anywhere in and around them
+  (below the ground, inside obstacles, above the tops, straight up and down, NaN origins); with
+  body-frame directions turned in C, within 1e-12 m (measured 1.4e-14 m: the rotation sums its
+  three products in another order than np.einsum).
+- mjquad.sdf.procedural_sight (trunk_sight.c, obstacle_sight.c) against trunks_sdf /
+  obstacles_sdf and mjquad.track.geometry.furthest_visible_point: bit for bit, NaN viewers
+  included.
+- the CPU vector env over 16 procedural forests and 8 mixed worlds: a rollout with the compiled
+  paths equals the same rollout on the NumPy references to 1e-9 (the depths' last digits).
 - a missing library raises an error naming the library file pattern and folder, unless the
   caller asked for the NumPy path (compiled=False).
 """
@@ -21,12 +24,17 @@ import mjquad.backends.mujoco_cpu as mujoco_cpu
 import mjquad.sdf.compiled as sdf_compiled
 import mjquad.sdf.grid as grid
 from mjquad.backends.cpu_library import CpuLibraryError, cpu_library
-from mjquad.backends.trunk_ray_caster import TrunkRayCaster
+from mjquad.backends.obstacle_rays import cast_obstacle_rays
+from mjquad.backends.procedural_rays import ObstacleRayCaster, TrunkRayCaster
 from mjquad.backends.trunk_rays import cast_trunk_rays
 from mjquad.sdf.compiled import SdfLibraryError
-from mjquad.sdf.trunk_sight import trunks_sdf_compiled
+from mjquad.sdf.procedural_sight import obstacles_sdf_compiled, trunks_sdf_compiled
 from mjquad.task.forest_random import random_forest_world
+from mjquad.task.mixed_obstacles import TrackObstacles, obstacle_set, obstacles_sdf
+from mjquad.task.mixed_random import random_mixed_world
 from mjquad.task.obstacles import trunk_set, trunks_sdf
+from mjquad.task.tracks import track_path
+from mjquad.track.geometry import point_at_arclength
 from mjquad.task.observation import rotation_matrix_from_quaternion
 from mjquad.task.step import _guidance
 
@@ -104,17 +112,60 @@ def test_compiled_trunk_sdf_equals_the_numpy_expression():
     assert np.isnan(got[0, 0])
 
 
-def test_compiled_visible_point_equals_the_numpy_search():
-    world = random_forest_world(16)
+def random_obstacles(rng, num_tracks=5, capsules=20, boxes=12):
+    tracks = []
+    for track in range(num_tracks):
+        c, b = rng.integers(1, capsules + 1), rng.integers(1, boxes + 1)
+        start = rng.uniform([-15, -8, -1], [15, 8, 4], (c, 3))
+        end = start + rng.normal(0.0, 3.0, (c, 3))
+        end[0] = start[0]  # a sphere
+        end[1] = start[1] + [0.0, 0.0, 5.0]  # upright
+        tracks.append(TrackObstacles(start, end, rng.uniform(0.05, 0.8, c),
+                                     rng.uniform([-15, -8, 0], [15, 8, 5], (b, 3)),
+                                     rng.uniform(0.05, 2.5, (b, 3)), rng.uniform(-np.pi, np.pi, b),
+                                     None if track % 2 else float(rng.uniform(4.0, 8.0))))
+    return obstacle_set(tracks, capsules, boxes)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_compiled_obstacle_rays_equal_the_numpy_reference(seed):
+    rng = np.random.default_rng(20 + seed)
+    obstacles = random_obstacles(rng)
+    count = 300
+    track_id = rng.integers(0, 5, count)
+    origins = rng.uniform([-18, -10, -0.5], [18, 10, 9], (count, 3))
+    origins[:40] = obstacles.box_centre_m[track_id[:40], 0]  # inside boxes
+    origins[40:60] = obstacles.capsule_start_m[track_id[40:60], 1] + [0.0, 0.0, 2.0]  # capsules
+    origins[60] = np.nan
+    directions = random_directions(rng, count, 144)
+    directions[:, 4] = [np.cos(0.3), np.sin(0.3), 0.0]  # along a yawed box's face, maybe
+    want, _, _ = cast_obstacle_rays(obstacles, track_id, origins, directions, 10.0)
+    got = ObstacleRayCaster(obstacles, 10.0, nthread=2).cast(track_id, origins, directions)
+    assert 0.3 < (want > 0).mean() < 0.95
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(got[60], -1.0)
+
+
+def test_compiled_obstacle_sdf_equals_the_numpy_expression():
+    rng = np.random.default_rng(30)
+    obstacles = random_obstacles(rng)
+    track_id = rng.integers(0, 5, 200)
+    points = rng.uniform([-18, -10, -1], [18, 10, 9], (200, 11, 3))
+    points[0, 0] = np.nan
+    got = obstacles_sdf_compiled(obstacles, track_id, points)
+    np.testing.assert_array_equal(got, obstacles_sdf(obstacles, track_id, points))
+    assert np.isnan(got[0, 0]) and (got < 0).mean() > 0.05  # inside some obstacles
+
+
+@pytest.mark.parametrize("family", ["forest", "mixed"])
+def test_compiled_visible_point_equals_the_numpy_search(family):
+    world = random_forest_world(16) if family == "forest" else random_mixed_world(8)
     context, config = world.context, world.config
     rng = np.random.default_rng(6)
     count = 1500
-    track_id = rng.integers(0, 16, count)
+    track_id = rng.integers(0, world.bank.num_tracks, count)
     # Along and around each track's guiding path, where the search matters.
     arclength_m = rng.uniform(0.0, 1.0, count) * world.bank.path_length_m[track_id]
-    from mjquad.track.geometry import point_at_arclength
-    from mjquad.task.tracks import track_path
-
     on_path = point_at_arclength(track_path(world.bank, track_id), arclength_m)
     position_m = on_path + rng.normal(0.0, [1.5, 1.5, 0.7], (count, 3))
     position_m[:3] = np.nan
@@ -129,11 +180,13 @@ def test_compiled_visible_point_equals_the_numpy_search():
             np.testing.assert_array_equal(ours, theirs)
         ahead = np.linalg.norm(fast[2] - position_m, axis=-1)
         blocked = np.sum(ahead < 0.9 * config.visible_point_max_ahead_m)
-    assert blocked > 100  # many lines of sight end at a trunk before the look-ahead
+    assert blocked > 100  # many lines of sight end at an obstacle before the look-ahead
 
 
-def test_forest_random_rollout_equals_the_numpy_references(monkeypatch):
-    world = random_forest_world(16)
+@pytest.mark.parametrize("family", ["forest", "mixed"])
+def test_procedural_rollout_equals_the_numpy_references(monkeypatch, family):
+    world = random_forest_world(16) if family == "forest" else random_mixed_world(8)
+    reference = cast_trunk_rays if family == "forest" else cast_obstacle_rays
 
     def rollout(num_envs=48, steps=150):
         env = mujoco_cpu.MjQuadVectorEnv([], num_envs, nthread=2, world=world)
@@ -154,8 +207,8 @@ def test_forest_random_rollout_equals_the_numpy_references(monkeypatch):
     class NumpyRays:
         def cast_body(self, track_id, origins, rotation, body):
             directions = np.einsum("nij,rj->nri", rotation, body)
-            return cast_trunk_rays(world.context.trunks, track_id, origins, directions,
-                                   world.config.depth_max_range_m)[0]
+            return reference(world.context.trunks, track_id, origins, directions,
+                             world.config.depth_max_range_m)[0]
 
     init = mujoco_cpu.CpuTaskRunner.__init__
 
