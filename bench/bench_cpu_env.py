@@ -58,12 +58,16 @@ def _windows(step, steps_per_call: int, seconds: float, repeats: int):
 
 
 def _world(args):
-    """None (forest_0) or the procedural forests' world of --forest-random N variants."""
-    if not args.forest_random:
-        return None
-    from mjquad.task.forest_random import random_forest_world
+    """None (forest_0), or the procedural world of --forest-random / --mixed-random N variants."""
+    if args.forest_random:
+        from mjquad.task.forest_random import random_forest_world
 
-    return random_forest_world(args.forest_random)
+        return random_forest_world(args.forest_random)
+    if args.mixed_random:
+        from mjquad.task.mixed_random import random_mixed_world
+
+        return random_mixed_world(args.mixed_random)
+    return None
 
 
 def bench_single(seconds: float, repeats: int, world=None):
@@ -151,12 +155,22 @@ def main():
     parser.add_argument("--num-envs", type=int, nargs="+", default=[256, 1024])
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--skip-single", action="store_true")
-    parser.add_argument("--forest-random", type=int, default=0, metavar="N",
-                        help="measure MjQuad-ForestRandom-v0 with N variants instead of forest_0")
+    procedural = parser.add_mutually_exclusive_group()
+    procedural.add_argument("--forest-random", type=int, default=0, metavar="N",
+                            help="measure MjQuad-ForestRandom-v0 with N variants instead of forest_0")
+    procedural.add_argument("--mixed-random", type=int, default=0, metavar="N",
+                            help="measure MjQuad-MixedRandom-v0 with N variants instead of forest_0")
     args = parser.parse_args()
     world = _world(args)
-    print(f"env: {'MjQuad-ForestRandom-v0, %d variants' % args.forest_random if world else 'forest_0'}")
-    scene = f"forest_random{args.forest_random}" if world else "forest_0"
+    if args.forest_random:
+        env_name, scene = f"MjQuad-ForestRandom-v0, {args.forest_random} variants", \
+            f"forest_random{args.forest_random}"
+    elif args.mixed_random:
+        env_name, scene = f"MjQuad-MixedRandom-v0, {args.mixed_random} variants", \
+            f"mixed_random{args.mixed_random}"
+    else:
+        env_name, scene = "forest_0", "forest_0"
+    print(f"env: {env_name}")
     print(f"CPU cores visible: {os.cpu_count()}, load average (1 min) before: "
           f"{os.getloadavg()[0]:.2f}")
     if not args.skip_single:

@@ -7,13 +7,15 @@ bench/compare.py compares two runs.
 Each line: {"name", "value", "unit", "device", "versions", "commit"}; device is the CPU model
 with its logical core count, or the accelerator's name where the script passes it (JAX's
 device_kind); versions are the installed distributions' (read from their metadata, so that no
-package, JAX included, is imported for it); commit is the checkout's short hash, or null.
+package, JAX included, is imported for it); commit is the short hash of the checkout whose
+mjquad package is measured (the one on PYTHONPATH), or null.
 """
 
 from __future__ import annotations
 
 import functools
 import importlib.metadata
+import importlib.util
 import json
 import os
 import platform
@@ -50,12 +52,25 @@ def versions() -> dict:
     return found
 
 
+def _measured_checkout() -> Path:
+    """The folder of the mjquad package that is measured (found without importing it), else
+    this file's."""
+    try:
+        spec = importlib.util.find_spec("mjquad")
+    except (ImportError, ValueError):
+        spec = None
+    if spec is not None and spec.origin:
+        return Path(spec.origin).resolve().parent
+    return Path(__file__).resolve().parent
+
+
 @functools.lru_cache(maxsize=1)
 def commit() -> str | None:
-    """The short hash of the checkout this file lies in, or None outside a git checkout."""
+    """The short hash of the checkout holding the measured mjquad package, or None outside a
+    git checkout."""
     try:
         result = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, timeout=10, cwd=Path(__file__).resolve().parent)
+                                text=True, timeout=10, cwd=_measured_checkout())
     except (OSError, subprocess.SubprocessError):
         return None
     return result.stdout.strip() or None if result.returncode == 0 else None
