@@ -115,7 +115,15 @@ def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store
     size of the store; with JAX it is a masked write over the store, which jits and vmaps.
     """
     write = (checkpoint_index >= 0) & (store_uniform < store_probability) & allowed  # (N,)
-    if xp is np:
+    if xp is np and in_place:
+        # Only the rows written change; each env owns its row, so no two writes meet.
+        envs = np.flatnonzero(write)
+        rows = (envs, np.asarray(track_id)[envs], np.asarray(checkpoint_index)[envs])
+
+        def put(stored, current):
+            stored[rows] = np.asarray(current)[envs]
+            return stored
+    elif xp is np:
         rows = (np.arange(write.shape[0]), track_id, np.maximum(checkpoint_index, 0))
 
         def put(stored, current):
