@@ -8,19 +8,26 @@ wall time x threads busy), and the load average before and after.
 
 One batched control step is also split into its parts (medians over many steps, us per env):
 physics (the RK4 substeps with the CTBR plugin, on the mujoco.batch threads), rays (144 per env,
-the static ray caster on as many threads), task (the NumPy task math: observation, reward,
-termination, checkpoints, on one thread; the compiled line-of-sight walk to the visible path
-point on as many threads as the physics) and env (the rest of VectorEnv.step: action checks, CTBR
-scaling, state reads, infos, and the autoresets, whose first-observation task math runs once per
-step that ends an episode; their rays count as rays).
+the compiled ray caster on as many threads), task (the task math: NumPy on one thread for the
+observation, reward, termination and checkpoints, with its heavy steps compiled: the closest
+path point, the depth pooling, the SDF lookups, and the line-of-sight walk to the visible path
+point on as many threads as the physics) and env (the rest of VectorEnv.step: action checks,
+CTBR scaling, state reads, infos, and the autoresets, whose first-observation task math runs
+once per step that ends an episode; their rays count as rays).
 
     python bench/bench_cpu_env.py [--seconds 1] [--repeats 5] [--num-envs 256 1024]
-                                  [--threads 1 2] [--forest-random 256]
+                                  [--threads 1 2] [--forest-random 256 | --mixed-random 256]
 
 --forest-random N measures MjQuad-ForestRandom-v0 over N procedural variants instead of
-forest_0: the same physics, with the rays and the SDF computed analytically from each
-environment's own trunks in NumPy (mjquad.backends.trunk_rays, mjquad.task.obstacles).
-"""
+forest_0, --mixed-random N MjQuad-MixedRandom-v0: the same physics, with the rays, the SDF and
+the lines of sight computed in C from each environment's own obstacles
+(mjquad.backends.procedural_rays, mjquad.sdf.procedural_sight; the numbers of the NumPy
+references mjquad.backends.trunk_rays / obstacle_rays and mjquad.task.obstacles /
+mixed_obstacles).
+
+Besides the text, every figure is printed as one JSON line (bench/bench_json.py: name, value,
+unit, device, versions, commit); `grep '^{'` collects them and bench/compare.py compares two
+runs."""
 
 from __future__ import annotations
 
@@ -157,9 +164,9 @@ def main():
     parser.add_argument("--skip-single", action="store_true")
     procedural = parser.add_mutually_exclusive_group()
     procedural.add_argument("--forest-random", type=int, default=0, metavar="N",
-                            help="measure MjQuad-ForestRandom-v0 with N variants instead of forest_0")
+                            help="measure MjQuad-ForestRandom-v0 over N variants, not forest_0")
     procedural.add_argument("--mixed-random", type=int, default=0, metavar="N",
-                            help="measure MjQuad-MixedRandom-v0 with N variants instead of forest_0")
+                            help="measure MjQuad-MixedRandom-v0 over N variants, not forest_0")
     args = parser.parse_args()
     world = _world(args)
     if args.forest_random:

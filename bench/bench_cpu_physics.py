@@ -6,6 +6,8 @@ second for one environment (mj_step loop) and for mujoco.batch (nsim 256, 2 thre
 machine it ran on.
 
     python bench/bench_cpu_physics.py [--seconds 3] [--substeps 5]
+
+Every figure is also printed as one JSON line (bench/bench_json.py; the device is the CPU).
 """
 
 import argparse

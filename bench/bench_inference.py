@@ -2,6 +2,8 @@
 
 Usage: python bench/bench_inference.py [POLICY.npz] [--obs-size 34] [--action-size 4] [--calls 20000]
 Without a file it times a Table 5.2 policy ([256, 256, 128], ReLU) with random weights.
+
+Every figure is also printed as one JSON line (bench/bench_json.py; the device is the CPU).
 """
 
 import os

@@ -4,6 +4,8 @@ Usage: python bench/bench_inference_onnx.py [POLICY.npz] [--calls 20000]
 The policy (default: the shipped policies/forest_0.npz) is exported with mjquad.onnx_export into
 a temporary file; both the NumPy inference (mjquad.policy) and ONNX Runtime (one intra-op and
 one inter-op thread) then act on the same single observations. Prints the CPU it ran on.
+
+Every figure is also printed as one JSON line (bench/bench_json.py; the device is the CPU).
 """
 
 import os

@@ -9,6 +9,9 @@ track is forest_0 with the scene renamed. The mesh env casts depth with mjquad.b
 
   python bench/bench_mesh_depth.py --envs 1024 4096 16384 --steps 200   # the GPU target
   python bench/bench_mesh_depth.py --envs 4 --steps 5 --repeats 1        # a quick CPU check
+
+Every figure is also printed as one JSON line (bench/bench_json.py; the device is JAX's device,
+GPU or CPU).
 """
 
 from __future__ import annotations

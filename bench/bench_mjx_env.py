@@ -8,6 +8,9 @@ figure is the device's, without host round trips.
   python bench/bench_mjx_env.py --envs 64 --steps 5            # a quick CPU check
   python bench/bench_mjx_env.py --observation no_depth         # the same without ray casts
   python bench/bench_mjx_env.py --env-id MjQuad-MixedRandom-v0 --num-variants 2048 --processes 16
+
+Every figure is also printed as one JSON line (bench/bench_json.py; the device is JAX's device,
+GPU or CPU).
 """
 
 from __future__ import annotations

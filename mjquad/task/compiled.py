@@ -55,7 +55,9 @@ def closest_point_on_paths(paths, path_id, points_m, arclength_range_m):
     point = np.empty((count, 3))
     arclength = np.empty(count)
     distance = np.empty(count)
-    _function("mjq_closest_point_on_path", [_POINTER] * 4 + [_INT, _POINTER, _SIZE] + [_POINTER] * 6)(
+    closest = _function("mjq_closest_point_on_path",
+                        [_POINTER] * 4 + [_INT, _POINTER, _SIZE] + [_POINTER] * 6)
+    closest(
         seg_start.ctypes.data, seg_vec.ctypes.data, seg_len.ctypes.data, cum_len.ctypes.data,
         num_segments, path_id.ctypes.data, count, points_m.ctypes.data,
         None if lo is None else lo.ctypes.data, None if hi is None else hi.ctypes.data,
