@@ -214,7 +214,7 @@ def test_procedural_rollout_equals_the_numpy_references(monkeypatch, family):
 
     def numpy_runner(self, *args, **kwargs):
         init(self, *args, **kwargs)
-        self.trunk_rays = NumpyRays()
+        self.obstacle_rays = NumpyRays()
 
     task_step, begin = mujoco_cpu.task_step, mujoco_cpu.begin_episodes
     monkeypatch.setattr(mujoco_cpu.CpuTaskRunner, "__init__", numpy_runner)

@@ -13,11 +13,10 @@ at every substep), and so are contacts (obstacles have none: collisions come fro
 The rays go to mjquad.backends.static_rays (C; the obstacles' bounds computed once, MuJoCo's own
 ray-geom functions): a distance within the depth range equals mj_ray's exactly, and a hit beyond
 the range reads -1 like a miss (the task maps both to the range). In a world with per-track
-trunks (MjQuad-ForestRandom-v0: every track its own forest) they go to
-mjquad.backends.procedural_rays (C, the numbers of the NumPy reference
-mjquad.backends.trunk_rays) against each env's current track, and so do they with per-track
-obstacles of any pose (MjQuad-MixedRandom; NumPy reference mjquad.backends.obstacle_rays). The
-backend imports no JAX.
+obstacles (MjQuad-ForestRandom-v0: every track its own forest of trunks; MjQuad-MixedRandom:
+obstacles of any pose) they go to mjquad.backends.procedural_rays (C) against each env's
+current track, with the numbers of the NumPy references mjquad.backends.trunk_rays and
+obstacle_rays. The backend imports no JAX.
 
 `MjQuadEnv` steps one mujoco.MjData with mj_step. `MjQuadVectorEnv` steps N simulations of the
 drone-only physics_model on a mujoco.batch.Batch thread pool (GIL released) with Batch.step,
@@ -264,7 +263,7 @@ class CpuTaskRunner:
             caster = TrunkRayCaster
         elif isinstance(trunks, ObstacleSet):
             caster = ObstacleRayCaster
-        self.trunk_rays = (None if caster is None else
+        self.obstacle_rays = (None if caster is None else
                            caster(trunks, self.config.depth_max_range_m, self.nthread))
 
     def seed(self, seeds: Sequence[int | None]) -> None:
@@ -296,8 +295,8 @@ class CpuTaskRunner:
         if not self.config.uses_depth:
             return np.full((n, 144), -1.0)
         rotation = rotation_matrix_from_quaternion(physics.quaternion)  # (n, 3, 3)
-        if self.trunk_rays is not None:
-            return self.trunk_rays.cast_body(track_id, physics.position_m, rotation,
+        if self.obstacle_rays is not None:
+            return self.obstacle_rays.cast_body(track_id, physics.position_m, rotation,
                                              self.world.context.ray_directions_body)
         # The caster turns the body-frame directions itself (per env, inside its threads).
         return self.physics.cast_body(physics.position_m, rotation,

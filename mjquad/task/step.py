@@ -8,9 +8,10 @@ module `xp` (numpy or jax.numpy), work on a leading batch dimension N and are ji
 config is static (Python values), everything else is arrays. With NumPy the search for the
 furthest visible path point and the SDF run compiled, with the same result: through the scene's
 grid (mjquad/sdf/line_of_sight.c, trilinear.c) or past each environment's own obstacles
-(mjquad/sdf/trunk_sight.c, obstacle_sight.c), and so do the closest path point and the depth pooling
-(mjquad/task/task_math.c); `compiled=False` asks for the array expressions (the reference the
-tests compare with), and a missing library raises mjquad.compiled.CompiledLibraryError.
+(mjquad/sdf/trunk_sight.c, obstacle_sight.c), and so do the closest path point and the depth
+pooling (mjquad/task/task_math.c); `compiled=False` asks for the array expressions (the
+reference the tests compare with), and a missing library raises
+mjquad.compiled.CompiledLibraryError.
 """
 
 from __future__ import annotations
@@ -33,10 +34,10 @@ from mjquad.task.checkpoints import (
     passed_checkpoint,
     record_checkpoints,
 )
+from mjquad.task.compiled import closest_point_on_paths, pool_depths_world
 from mjquad.task.config import TaskConfig
 from mjquad.task.mixed_obstacles import ObstacleSet, obstacles_sdf
 from mjquad.task.obstacles import trunk_set_as, trunks_sdf
-from mjquad.task.compiled import closest_point_on_paths, pool_depths_world
 from mjquad.task.observation import (
     BLOCK_RAYS,
     build_observation,
@@ -114,7 +115,8 @@ class StepResult(NamedTuple):
 def context_sdf(context: TaskContext, track_id, points, xp=np, compiled: bool = True):
     """Signed distance (m) to the obstacles of each environment's track at points (N, ..., 3):
     the scene's grid, or the track's own trunks (context.trunks). track_id: (N,) int.
-    compiled: with NumPy, the grid's and the trunks' compiled lookups (the same numbers)."""
+    compiled: with NumPy, the compiled lookups of the grid or the per-track obstacles (the same
+    numbers)."""
     fast = xp is np and compiled and _is_float64(points)
     if isinstance(context.trunks, ObstacleSet):
         if fast:
