@@ -8,10 +8,11 @@ border, so it reads the border value (the world beyond the grid is treated like 
 The query functions are written once for NumPy and JAX (`xp=numpy` or `xp=jax.numpy`): they use
 only indexing and elementwise operations, accept any leading batch dimensions, and are jittable
 and vmappable. With NumPy, `sdf_value` on a float32 grid and float64 points runs the same
-arithmetic compiled (trilinear.c, bit-identical results, ~5x faster),
-and `furthest_visible_point_compiled` walks the task's lines of sight to the guiding path through
-the field (line_of_sight.c, the same point as the array expression). A missing library raises
-mjquad.sdf.compiled.SdfLibraryError; `compiled=False` asks for the array expression.
+arithmetic compiled (trilinear.c, bit-identical results, ~5x faster), and
+`furthest_visible_point_compiled` walks the task's lines of sight to the guiding path through the
+field (line_of_sight.c, the same point as the array expression). A missing library raises
+mjquad.sdf.compiled.SdfLibraryError rather than falling back; `compiled=False` asks for the
+array expression.
 
 Collision test (thesis §3.5, eq. 3.19): the drone collides when `sdf_value(position) < r`, with
 `r` the radius of the sphere that encloses the drone.
