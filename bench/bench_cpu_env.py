@@ -21,7 +21,7 @@ once per step that ends an episode; their rays count as rays).
 --forest-random N measures MjQuad-ForestRandom-v0 over N procedural variants instead of
 forest_0, --mixed-random N MjQuad-MixedRandom-v0: the same physics, with the rays, the SDF and
 the lines of sight computed in C from each environment's own obstacles
-(mjquad.backends.procedural_rays, mjquad.sdf.procedural_sight; the numbers of the NumPy
+(mjquad.backends.procedural_rays, mjquad.task.procedural_sight; the numbers of the NumPy
 references mjquad.backends.trunk_rays / obstacle_rays and mjquad.task.obstacles /
 mixed_obstacles).
 

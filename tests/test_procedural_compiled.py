@@ -8,7 +8,7 @@ and a missing library fails loudly.
   (below the ground, inside obstacles, above the tops, straight up and down, NaN origins); with
   body-frame directions turned in C, within 1e-12 m (measured 1.4e-14 m: the rotation sums its
   three products in another order than np.einsum).
-- mjquad.sdf.procedural_sight (trunk_sight.c, obstacle_sight.c) against trunks_sdf /
+- mjquad.task.procedural_sight (trunk_sight.c, obstacle_sight.c) against trunks_sdf /
   obstacles_sdf and mjquad.track.geometry.furthest_visible_point: bit for bit, NaN viewers
   included.
 - the CPU vector env over 16 procedural forests and 8 mixed worlds: a rollout with the compiled
@@ -28,7 +28,7 @@ from mjquad.backends.obstacle_rays import cast_obstacle_rays
 from mjquad.backends.procedural_rays import ObstacleRayCaster, TrunkRayCaster
 from mjquad.backends.trunk_rays import cast_trunk_rays
 from mjquad.sdf.compiled import SdfLibraryError
-from mjquad.sdf.procedural_sight import obstacles_sdf_compiled, trunks_sdf_compiled
+from mjquad.task.procedural_sight import obstacles_sdf_compiled, trunks_sdf_compiled
 from mjquad.task.forest_random import random_forest_world
 from mjquad.task.mixed_obstacles import TrackObstacles, obstacle_set, obstacles_sdf
 from mjquad.task.mixed_random import random_mixed_world

@@ -22,12 +22,6 @@ from typing import NamedTuple
 import numpy as np
 
 from mjquad.sdf.grid import furthest_visible_point_compiled, sdf_value
-from mjquad.sdf.procedural_sight import (
-    obstacles_furthest_visible_point,
-    obstacles_sdf_compiled,
-    trunks_furthest_visible_point,
-    trunks_sdf_compiled,
-)
 from mjquad.task.checkpoints import (
     CheckpointStore,
     EpisodeStart,
@@ -38,6 +32,12 @@ from mjquad.task.compiled import closest_point_on_paths, pool_depths_world
 from mjquad.task.config import TaskConfig
 from mjquad.task.mixed_obstacles import ObstacleSet, obstacles_sdf
 from mjquad.task.obstacles import trunk_set_as, trunks_sdf
+from mjquad.task.procedural_sight import (
+    obstacles_furthest_visible_point,
+    obstacles_sdf_compiled,
+    trunks_furthest_visible_point,
+    trunks_sdf_compiled,
+)
 from mjquad.task.observation import (
     BLOCK_RAYS,
     build_observation,

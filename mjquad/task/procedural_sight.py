@@ -1,5 +1,6 @@
 """Signed distance to each environment's own obstacles, and the furthest visible guiding-path
-point past them, in C: the CPU task's fast paths for the procedural worlds.
+point past them, in C: the CPU task's fast paths for the procedural worlds (the C code is in
+mjquad/sdf/, built into libmjquad_sdf with the grid's lookups).
 
 Trunks (mjquad.task.obstacles.TrunkSet, MjQuad-ForestRandom-v0, trunk_sight.c):
 `trunks_sdf_compiled` gives trunks_sdf's numbers bit for bit and `trunks_furthest_visible_point`
