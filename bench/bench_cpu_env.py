@@ -67,11 +67,11 @@ def _windows(step, steps_per_call: int, seconds: float, repeats: int):
 def _world(args):
     """None (forest_0), or the procedural world of --forest-random / --mixed-random N variants."""
     if args.forest_random:
-        from mjquad.task.forest_random import random_forest_world
+        from mjquad.world.forest_random import random_forest_world
 
         return random_forest_world(args.forest_random)
     if args.mixed_random:
-        from mjquad.task.mixed_random import random_mixed_world
+        from mjquad.world.mixed_random import random_mixed_world
 
         return random_mixed_world(args.mixed_random)
     return None

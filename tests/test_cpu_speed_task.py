@@ -16,7 +16,7 @@ from mjquad.backends.mujoco_cpu import MjQuadVectorEnv
 from mjquad.task.checkpoints import CheckpointStore, record_checkpoints
 from mjquad.task.compiled import closest_point_on_paths, pool_depths_world
 from mjquad.task.observation import BLOCK_RAYS, pool_depths
-from mjquad.task.world import load_task_world
+from mjquad.world.task_world import load_task_world
 from mjquad.track.geometry import closest_point_on_path, path_arrays
 
 

@@ -3,8 +3,9 @@ backends, the held-out evaluation.
 
 What is tested and why:
 - generation (mjquad.scene.random_forest): a seed fixes a variant exactly; the track keeps its
-  promised clearances (waypoints and start >= waypoint_clearance_m from every trunk surface,
-  every guiding-path segment >= planner_min_clearance_m from the exact SDF, sampled every 5 cm),
+  promised clearances (waypoints and start >= collision radius + waypoint_margin_m from every
+  trunk surface, every guiding-path segment >= radius + planner_min_margin_m from the exact
+  SDF, sampled every 5 cm),
   the waypoints lie on the path, counts stay within the distribution's ranges;
 - the planner's 2.5-D grid (planning_sdf) equals the exact 3-D bake of the same primitives at
   every voxel at and above the ground, where the planner searches;
@@ -50,7 +51,9 @@ from mjquad.backends.mjx import make_env as make_mjx_env
 from mjquad.backends.mjx_rays import BOUND_MARGIN_M
 from mjquad.backends.mujoco_cpu import MjQuadEnv
 from mjquad.backends.trunk_rays import cast_trunk_rays
-from mjquad.envs import env_ids, make_random_env, make_random_vector_env, random_world
+from mjquad.backends.mujoco_cpu import make_env as make_cpu_env
+from mjquad.backends.mujoco_cpu import make_vector_env as make_cpu_vector_env
+from mjquad.envs import env_ids, get_spec
 from mjquad.evaluation.generalize import (
     GeneralizationRow,
     _row,
@@ -76,7 +79,7 @@ from mjquad.scene.random_forest import (
 from mjquad.sdf.bake import BakeParams, bake_primitives
 from mjquad.task.checkpoints import pick_enabled
 from mjquad.task.config import TaskConfig, default_task_config
-from mjquad.task.forest_random import HELD_OUT_FIRST_SEED, variants_world
+from mjquad.world.forest_random import HELD_OUT_FIRST_SEED, variants_world
 from mjquad.task.obstacles import PADDING_XY_M, trunk_set, trunk_set_as, trunks_sdf
 
 DIST = ForestDistribution()
@@ -149,10 +152,11 @@ def test_tracks_keep_their_clearances_and_ranges(bank):
                             _distance_to_polyline(track.waypoint_positions, path).max())
         np.testing.assert_allclose(np.linalg.norm(track.waypoint_directions, axis=-1), 1.0,
                                    atol=1e-12)
-    assert worst_waypoint_gap >= DIST.waypoint_clearance_m  # measured 1.0026 (removal rule)
+    radius = PLATFORM.collision_radius_m
+    assert worst_waypoint_gap >= radius + DIST.waypoint_margin_m  # measured 1.0026 (removal rule)
     # Measured 0.408 over the 64 variants; the planner's own check runs on its 0.2 m grid, so
     # allow 1 cm below the promised 0.35 m for the exact SDF between its samples.
-    assert worst_segment_sdf >= DIST.planner_min_clearance_m - 0.01
+    assert worst_segment_sdf >= radius + DIST.planner_min_margin_m - 0.01
     assert worst_on_path < 1e-9  # measured 0: the waypoints are path vertices
     lo, hi = DIST.waypoint_count_range
     assert lo <= min(waypoint_counts) and max(waypoint_counts) <= hi
@@ -369,9 +373,10 @@ def scripted_action(obs, direction):
 def test_cpu_env_over_variants_keeps_a_fixed_checkpoint_store():
     assert "MjQuad-ForestRandom-v0" in env_ids()
     mjquad.envs.register_envs()
-    assert gymnasium.spec("MjQuad-ForestRandom-v0").entry_point == "mjquad.envs:make_random_env"
+    assert gymnasium.spec("MjQuad-ForestRandom-v0").entry_point == "mjquad.backends.mujoco_cpu:make_env"
     # Every pass of a checkpoint would store the state if the store recorded anything.
-    env = make_random_env(num_variants=3, checkpoint_store_probability=1.0)
+    env = make_cpu_env("MjQuad-ForestRandom-v0", num_variants=3,
+                       checkpoint_store_probability=1.0)
     assert env.world.track_names == ("forest_random_0", "forest_random_1", "forest_random_2")
     assert env.world.fixed_checkpoints and env.world.context.trunks.max_trunks == 52
     obs, info = env.reset(seed=0)
@@ -395,7 +400,8 @@ def test_cpu_env_over_variants_keeps_a_fixed_checkpoint_store():
 
 
 def test_vector_env_pins_tracks():
-    env = make_random_vector_env(3, num_variants=3, eval_mode=True, nthread=1)
+    env = make_cpu_vector_env("MjQuad-ForestRandom-v0", 3, num_variants=3, eval_mode=True,
+                              nthread=1)
     bank = env.world.bank
     pins = np.array([2, 0, 1])
     env.runner.pin_tracks(pins)
@@ -509,8 +515,9 @@ def test_parity_observations_rewards_and_terminations(cpu_flight, mjx_replay):
 
 
 def test_random_world_seeds_and_mjx_make_env_refuses_tracks():
-    # The builder behind make_random_env / make_random_vector_env / mjx make_env.
-    world = random_world("ForestRandom", num_variants=2, first_seed=5, time_limit_s=3.0)
+    # The builder behind both backends' make_env and make_vector_env.
+    world = get_spec("MjQuad-ForestRandom-v0").world(num_variants=2, first_seed=5,
+                                                      time_limit_s=3.0)
     assert world.track_names == ("forest_random_5", "forest_random_6")
     assert world.config.time_limit_s == 3.0 and world.bank.num_tracks == 2
     assert world.context.trunks.xy_m.shape == (2, DIST.max_trunks, 2)
@@ -603,25 +610,30 @@ def test_a_baseline_flies_each_unseen_forest_on_its_own_plan():
 SCHEDULE = [[0.0, 5.0], [0.5, 7.5], [0.625, 10.0]]
 
 
-def _policy(env_config, metadata):
+def _policy(env_config, metadata, format_version=2):
     return Policy(layers=[(np.zeros((34, 4)), np.zeros(4))], activation="relu",
                   log_std=np.zeros(4), obs_mean=np.zeros(34), obs_var=np.ones(34),
-                  env_config=env_config, metadata=metadata)
+                  env_config=env_config, metadata=metadata, format_version=format_version)
 
 
 def test_trained_speed_limit(tmp_path):
-    pilot = PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE}, {"training_progress": 0.6}),
-                        name="p")
+    # Format 2: the stored TaskConfig's schedule at its own training progress.
+    stored = {"speed_limit_schedule": SCHEDULE, "training_progress": 0.6}
+    pilot = PolicyPilot(_policy(stored, {}), name="p")
     assert trained_speed_limit(pilot) == 7.5
-    saved = _policy({"speed_limit_schedule": SCHEDULE, "observation": "depth"},
-                    {"training_progress": 0.6}).save(tmp_path / "p.npz")
+    saved = _policy({**stored, "observation": "depth"}, {}).save(tmp_path / "p.npz")
     assert trained_speed_limit(PolicyPilot(Policy.load(saved))) == 7.5  # through JSON
     # The curriculum's own lookup at the same progress (starts inclusive).
     config = TaskConfig(speed_limit_schedule=tuple(map(tuple, SCHEDULE)))
     for progress in (0.0, 0.49, 0.5, 0.624, 0.625, 1.0):
-        pilot = PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE},
-                                    {"training_progress": progress}))
+        pilot = PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE,
+                                     "training_progress": progress}, {}))
         assert trained_speed_limit(pilot) == config.speed_limit_mps(progress)
+    # Format 1 (the shipped files) kept the progress in the metadata.
+    old = _policy({"speed_limit_schedule": SCHEDULE}, {"training_progress": 0.6}, format_version=1)
+    assert trained_speed_limit(PolicyPilot(old)) == 7.5
+    assert trained_speed_limit(PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE}, {},
+                                                   format_version=1))) is None
     assert trained_speed_limit(PolicyPilot(_policy({"speed_limit_schedule": SCHEDULE}, {}))) is None
     assert trained_speed_limit(PolicyPilot(_policy({}, {"training_progress": 0.6}))) is None
     assert trained_speed_limit(HoverPilot()) is None
@@ -649,3 +661,21 @@ def test_the_cache_returns_the_drawn_variant_and_redraws_a_damaged_file():
     redrawn = cached_forest_variant(seed)
     np.testing.assert_array_equal(redrawn.trunk_xy_m, fresh.trunk_xy_m)
     np.testing.assert_array_equal(np.load(path)["trunk_xy_m"], fresh.trunk_xy_m)  # replaced
+
+
+def test_speed_sweep_flies_the_polynomial_at_each_mean_speed_and_plots(tmp_path, capsys):
+    from mjquad.cli import main
+
+    plot = tmp_path / "sweep.png"
+    assert main(["generalize", "--policy", "polynomial", "--forests", "1",
+                 "--polynomial-speeds", "3", "--plot", str(plot), "--out", str(tmp_path)]) == 0
+    with (tmp_path / "generalization.csv").open() as handle:
+        rows = {row["pilot"]: row for row in csv.DictReader(handle)}
+    assert list(rows) == ["polynomial", "polynomial@3"]
+    # The same forest, once at the fastest feasible plan and once slowed to 3 m/s mean
+    # (measured 2.99 m/s; uncapped 5.2-7 m/s on the held-out forests).
+    assert float(rows["polynomial@3"]["mean_speed_mps"]) == pytest.approx(3.0, rel=0.02)
+    assert float(rows["polynomial"]["mean_speed_mps"]) > 4.0
+    assert rows["polynomial@3"]["success_rate"] == "1.0"
+    assert plot.stat().st_size > 10_000
+    assert f"wrote {plot}" in capsys.readouterr().out

@@ -29,9 +29,9 @@ from mjquad.backends.procedural_rays import ObstacleRayCaster, TrunkRayCaster
 from mjquad.backends.trunk_rays import cast_trunk_rays
 from mjquad.sdf.compiled import SdfLibraryError
 from mjquad.task.procedural_sight import obstacles_sdf_compiled, trunks_sdf_compiled
-from mjquad.task.forest_random import random_forest_world
+from mjquad.world.forest_random import random_forest_world
 from mjquad.task.mixed_obstacles import TrackObstacles, obstacle_set, obstacles_sdf
-from mjquad.task.mixed_random import random_mixed_world
+from mjquad.world.mixed_random import random_mixed_world
 from mjquad.task.obstacles import trunk_set, trunks_sdf
 from mjquad.task.tracks import track_path
 from mjquad.track.geometry import point_at_arclength
