@@ -8,19 +8,26 @@ wall time x threads busy), and the load average before and after.
 
 One batched control step is also split into its parts (medians over many steps, us per env):
 physics (the RK4 substeps with the CTBR plugin, on the mujoco.batch threads), rays (144 per env,
-the static ray caster on as many threads), task (the NumPy task math: observation, reward,
-termination, checkpoints, on one thread; the compiled line-of-sight walk to the visible path
-point on as many threads as the physics) and env (the rest of VectorEnv.step: action checks, CTBR
-scaling, state reads, infos, and the autoresets, whose first-observation task math runs once per
-step that ends an episode; their rays count as rays).
+the compiled ray caster on as many threads), task (the task math: NumPy on one thread for the
+observation, reward, termination and checkpoints, with its heavy steps compiled: the closest
+path point, the depth pooling, the SDF lookups, and the line-of-sight walk to the visible path
+point on as many threads as the physics) and env (the rest of VectorEnv.step: action checks,
+CTBR scaling, state reads, infos, and the autoresets, whose first-observation task math runs
+once per step that ends an episode; their rays count as rays).
 
     python bench/bench_cpu_env.py [--seconds 1] [--repeats 5] [--num-envs 256 1024]
-                                  [--threads 1 2] [--forest-random 256]
+                                  [--threads 1 2] [--forest-random 256 | --mixed-random 256]
 
 --forest-random N measures MjQuad-ForestRandom-v0 over N procedural variants instead of
-forest_0: the same physics, with the rays and the SDF computed analytically from each
-environment's own trunks in NumPy (mjquad.backends.trunk_rays, mjquad.task.obstacles).
-"""
+forest_0, --mixed-random N MjQuad-MixedRandom-v0: the same physics, with the rays, the SDF and
+the lines of sight computed in C from each environment's own obstacles
+(mjquad.backends.procedural_rays, mjquad.task.procedural_sight; the numbers of the NumPy
+references mjquad.backends.trunk_rays / obstacle_rays and mjquad.task.obstacles /
+mixed_obstacles).
+
+Besides the text, every figure is printed as one JSON line (bench/bench_json.py: name, value,
+unit, device, versions, commit); `grep '^{'` collects them and bench/compare.py compares two
+runs."""
 
 from __future__ import annotations
 
@@ -32,6 +39,7 @@ import types
 
 import numpy as np
 
+from bench_json import emit_figure
 from mjquad.backends.mujoco_cpu import MjQuadEnv, MjQuadVectorEnv
 
 
@@ -57,12 +65,16 @@ def _windows(step, steps_per_call: int, seconds: float, repeats: int):
 
 
 def _world(args):
-    """None (forest_0) or the procedural forests' world of --forest-random N variants."""
-    if not args.forest_random:
-        return None
-    from mjquad.world.forest_random import random_forest_world
+    """None (forest_0), or the procedural world of --forest-random / --mixed-random N variants."""
+    if args.forest_random:
+        from mjquad.world.forest_random import random_forest_world
 
-    return random_forest_world(args.forest_random)
+        return random_forest_world(args.forest_random)
+    if args.mixed_random:
+        from mjquad.world.mixed_random import random_mixed_world
+
+        return random_mixed_world(args.mixed_random)
+    return None
 
 
 def bench_single(seconds: float, repeats: int, world=None):
@@ -150,16 +162,28 @@ def main():
     parser.add_argument("--num-envs", type=int, nargs="+", default=[256, 1024])
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--skip-single", action="store_true")
-    parser.add_argument("--forest-random", type=int, default=0, metavar="N",
-                        help="measure MjQuad-ForestRandom-v0 with N variants instead of forest_0")
+    procedural = parser.add_mutually_exclusive_group()
+    procedural.add_argument("--forest-random", type=int, default=0, metavar="N",
+                            help="measure MjQuad-ForestRandom-v0 over N variants, not forest_0")
+    procedural.add_argument("--mixed-random", type=int, default=0, metavar="N",
+                            help="measure MjQuad-MixedRandom-v0 over N variants, not forest_0")
     args = parser.parse_args()
     world = _world(args)
-    print(f"env: {'MjQuad-ForestRandom-v0, %d variants' % args.forest_random if world else 'forest_0'}")
+    if args.forest_random:
+        env_name, scene = f"MjQuad-ForestRandom-v0, {args.forest_random} variants", \
+            f"forest_random{args.forest_random}"
+    elif args.mixed_random:
+        env_name, scene = f"MjQuad-MixedRandom-v0, {args.mixed_random} variants", \
+            f"mixed_random{args.mixed_random}"
+    else:
+        env_name, scene = "forest_0", "forest_0"
+    print(f"env: {env_name}")
     print(f"CPU cores visible: {os.cpu_count()}, load average (1 min) before: "
           f"{os.getloadavg()[0]:.2f}")
     if not args.skip_single:
         rate, core_us = bench_single(args.seconds, args.repeats, world)
         print(f"single env:                 {rate:8.0f} env-steps/s  ({core_us:6.1f} core-us/step)")
+        emit_figure(f"cpu_env.{scene}.single", rate, "env-steps/s")
     for num_envs in args.num_envs:
         for nthread in args.threads:
             rate, core_us, split = bench_batched(num_envs, nthread, args.seconds, args.repeats,
@@ -167,6 +191,10 @@ def main():
             parts = ", ".join(f"{name} {value:.1f}" for name, value in split.items())
             print(f"batched N={num_envs:5d} threads={nthread}: {rate:8.0f} env-steps/s  "
                   f"({core_us:6.1f} core-us/step; us per env: {parts})")
+            name = f"cpu_env.{scene}.batched.n{num_envs}.t{nthread}"
+            emit_figure(name, rate, "env-steps/s")
+            for part, value in split.items():
+                emit_figure(f"{name}.{part}", value, "us/env")
     print(f"load average (1 min) after: {os.getloadavg()[0]:.2f}")
 
 

@@ -8,6 +8,9 @@ figure is the device's, without host round trips.
   python bench/bench_mjx_env.py --envs 64 --steps 5            # a quick CPU check
   python bench/bench_mjx_env.py --observation no_depth         # the same without ray casts
   python bench/bench_mjx_env.py --env-id MjQuad-MixedRandom-v0 --num-variants 2048 --processes 16
+
+Every figure is also printed as one JSON line (bench/bench_json.py; the device is JAX's device,
+GPU or CPU).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from bench_json import emit_figure, jax_device
 from mjquad.backends.mjx import make_env
 
 
@@ -130,6 +134,9 @@ def main():
         print(f"{row['envs']:>12d}  {row['compile_s']:>12.1f}  {row['run_s']:>12.3f}  "
               f"{row['steps_per_s']:>12.4g}  {row['episodes_finished_per_step']:>12.4f}  "
               f"{row['state_mib']:>12.1f}", flush=True)
+        name = f"mjx_env.{args.env_id}.{args.observation}.n{num_envs}"
+        emit_figure(name, row["steps_per_s"], "env-steps/s", jax_device())
+        emit_figure(f"{name}.compile", row["compile_s"], "s", jax_device())
 
 
 if __name__ == "__main__":

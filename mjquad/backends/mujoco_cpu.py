@@ -13,9 +13,10 @@ at every substep), and so are contacts (obstacles have none: collisions come fro
 The rays go to mjquad.backends.static_rays (C; the obstacles' bounds computed once, MuJoCo's own
 ray-geom functions): a distance within the depth range equals mj_ray's exactly, and a hit beyond
 the range reads -1 like a miss (the task maps both to the range). In a world with per-track
-trunks (MjQuad-ForestRandom-v0: every track its own forest) they go to
-mjquad.backends.trunk_rays (NumPy, the same functions) against each env's current track; with
-per-track obstacles of any pose (MjQuad-MixedRandom) to mjquad.backends.obstacle_rays.
+obstacles (MjQuad-ForestRandom-v0: every track its own forest of trunks; MjQuad-MixedRandom:
+obstacles of any pose) they go to mjquad.backends.procedural_rays (C) against each env's
+current track, with the numbers of the NumPy references mjquad.backends.trunk_rays and
+obstacle_rays. The backend imports no JAX.
 
 `MjQuadEnv` steps one mujoco.MjData with mj_step. `MjQuadVectorEnv` steps N simulations of the
 drone-only physics_model on a mujoco.batch.Batch thread pool (GIL released) with Batch.step,
@@ -43,8 +44,8 @@ from gymnasium.vector.utils import batch_space
 
 from mjquad.backends.cpu_library import cpu_library
 from mjquad.backends.static_rays import StaticRayCaster
-from mjquad.backends.obstacle_rays import cast_obstacle_rays
-from mjquad.backends.trunk_rays import cast_trunk_rays
+from mjquad.backends.procedural_rays import ObstacleRayCaster, TrunkRayCaster
+from mjquad.backends.uniform_draws import UniformDraws
 from mjquad.quad.controller import normalized_to_ctbr
 from mjquad.quad.model import quad_index
 from mjquad.task.checkpoints import (
@@ -58,6 +59,7 @@ from mjquad.task.config import TaskConfig
 from mjquad.task.dynamics_randomization import NUM_UNIFORMS, draw_dynamics, nominal_dynamics
 from mjquad.task.latency import delayed_actions, initial_action_buffer
 from mjquad.task.mixed_obstacles import ObstacleSet
+from mjquad.task.obstacles import TrunkSet
 from mjquad.task.observation import observation_size, rotation_matrix_from_quaternion
 from mjquad.task.reward import REWARD_TERMS
 from mjquad.task.sensors import depth_image, draw_sensor_noise, sense
@@ -236,7 +238,7 @@ class CpuTaskRunner:
         self.physics = physics
         self.num_envs = physics.num_envs
         self.nthread = physics.nthread  # for the task's compiled lookups
-        self.rngs = [np.random.default_rng(seed) for seed in seeds]
+        self.seed(seeds)
         # A fixed store (world.fixed_checkpoints) is one row that every environment reads.
         self.checkpoints = initial_checkpoint_store(
             world.bank, 1 if world.fixed_checkpoints else self.num_envs,
@@ -256,9 +258,18 @@ class CpuTaskRunner:
         self.dynamics = nominal_dynamics(self.num_envs)
         self.from_checkpoint = np.zeros(self.num_envs, dtype=bool)
         self.physics_state = None
+        # Depth against each track's own obstacles (the procedural worlds), else the scene's.
+        trunks, caster = world.context.trunks, None
+        if isinstance(trunks, TrunkSet):
+            caster = TrunkRayCaster
+        elif isinstance(trunks, ObstacleSet):
+            caster = ObstacleRayCaster
+        self.obstacle_rays = (None if caster is None else
+                           caster(trunks, self.config.depth_max_range_m, self.nthread))
 
     def seed(self, seeds: Sequence[int | None]) -> None:
         self.rngs = [np.random.default_rng(seed) for seed in seeds]
+        self._store_uniforms = UniformDraws(self.rngs)
 
     def set_training_progress(self, progress: float) -> None:
         """Speed limit of the episodes that start from now on (§4.3 schedule)."""
@@ -285,13 +296,9 @@ class CpuTaskRunner:
         if not self.config.uses_depth:
             return np.full((n, 144), -1.0)
         rotation = rotation_matrix_from_quaternion(physics.quaternion)  # (n, 3, 3)
-        trunks = self.world.context.trunks
-        if trunks is not None:
-            directions = np.einsum("nij,rj->nri", rotation, self.world.context.ray_directions_body)
-            cast = cast_obstacle_rays if isinstance(trunks, ObstacleSet) else cast_trunk_rays
-            depths, _, _ = cast(trunks, track_id, physics.position_m, directions,
-                                self.config.depth_max_range_m)
-            return depths
+        if self.obstacle_rays is not None:
+            return self.obstacle_rays.cast_body(track_id, physics.position_m, rotation,
+                                             self.world.context.ray_directions_body)
         # The caster turns the body-frame directions itself (per env, inside its threads).
         return self.physics.cast_body(physics.position_m, rotation,
                                       self.world.context.ray_directions_body)
@@ -364,7 +371,7 @@ class CpuTaskRunner:
         physics = self.physics.read()
         depths = self._depths(physics, self.state.track_id)
         self.depths_m = np.array(depths)
-        store_uniform = np.array([rng.random() for rng in self.rngs])
+        store_uniform = self._store_uniforms.draw()  # rngs[i].random() for every env i
         # The runner keeps only the returned store, so its rows are written in place.
         store = None if self.world.fixed_checkpoints else self.checkpoints
         result = task_step(self.config, self.world.context, self.state, physics, depths,

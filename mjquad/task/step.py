@@ -6,7 +6,12 @@ observation, the reward and its terms, the end-of-episode flags and the updated 
 `begin_episodes` does the same for the first observation after a reset. Both take the array
 module `xp` (numpy or jax.numpy), work on a leading batch dimension N and are jittable: the
 config is static (Python values), everything else is arrays. With NumPy the search for the
-furthest visible path point runs compiled (mjquad/sdf/line_of_sight.c), with the same result.
+furthest visible path point and the SDF run compiled, with the same result: through the scene's
+grid (mjquad/sdf/line_of_sight.c, trilinear.c) or past each environment's own obstacles
+(mjquad/sdf/trunk_sight.c, obstacle_sight.c), and so do the closest path point and the depth
+pooling (mjquad/task/task_math.c); `compiled=False` asks for the array expressions (the
+reference the tests compare with), and a missing library raises
+mjquad.compiled.CompiledLibraryError.
 """
 
 from __future__ import annotations
@@ -23,10 +28,18 @@ from mjquad.task.checkpoints import (
     passed_checkpoint,
     record_checkpoints,
 )
+from mjquad.task.compiled import closest_point_on_paths, pool_depths_world
 from mjquad.task.config import TaskConfig
 from mjquad.task.mixed_obstacles import ObstacleSet, obstacles_sdf
 from mjquad.task.obstacles import trunk_set_as, trunks_sdf
+from mjquad.task.procedural_sight import (
+    obstacles_furthest_visible_point,
+    obstacles_sdf_compiled,
+    trunks_furthest_visible_point,
+    trunks_sdf_compiled,
+)
 from mjquad.task.observation import (
+    BLOCK_RAYS,
     build_observation,
     pool_depths,
     rotation_matrix_from_quaternion,
@@ -99,14 +112,22 @@ class StepResult(NamedTuple):
     info: dict  # further per-environment diagnostics, each (N,)
 
 
-def context_sdf(context: TaskContext, track_id, points, xp=np):
+def context_sdf(context: TaskContext, track_id, points, xp=np, compiled: bool = True):
     """Signed distance (m) to the obstacles of each environment's track at points (N, ..., 3):
-    the scene's grid, or the track's own trunks (context.trunks). track_id: (N,) int."""
+    the scene's grid, or the track's own trunks (context.trunks). track_id: (N,) int.
+    compiled: with NumPy, the compiled lookups of the grid or the per-track obstacles (the same
+    numbers)."""
+    fast = xp is np and compiled and _is_float64(points)
     if isinstance(context.trunks, ObstacleSet):
+        if fast:
+            return obstacles_sdf_compiled(context.trunks, track_id, points)
         return obstacles_sdf(context.trunks, track_id, points, xp)
     if context.trunks is not None:
+        if fast:
+            return trunks_sdf_compiled(context.trunks, track_id, points)
         return trunks_sdf(context.trunks, track_id, points, xp)
-    return sdf_value(context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, points, xp)
+    return sdf_value(context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, points, xp,
+                     compiled=compiled)
 
 
 def _path_search_range(config: TaskConfig, bank: TrackBank, track_id, next_waypoint,
@@ -124,23 +145,28 @@ def _path_search_range(config: TaskConfig, bank: TrackBank, track_id, next_waypo
 
 
 def _guidance(config: TaskConfig, context: TaskContext, track_id, next_waypoint, position_m,
-              furthest_arclength_m, xp, nthread=1):
+              furthest_arclength_m, xp, nthread=1, compiled=True):
     """Closest guiding-path point in the search range (_path_search_range) and the furthest
     visible one, for each environment."""
-    path = track_path(context.bank, track_id)  # (N, Pmax, ...)
     search = _path_search_range(config, context.bank, track_id, next_waypoint,
                                 furthest_arclength_m, xp)
-    _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp, search)
+    fast = xp is np and compiled and _is_float64(position_m, context.bank.path.seg_vec)
+    if fast:
+        _, arclength_m, distance_m = closest_point_on_paths(context.bank.path, track_id,
+                                                            position_m, search)
+    else:
+        path = track_path(context.bank, track_id)  # (N, Pmax, ...)
+        _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp, search)
     visible_m = None
-    if xp is np and context.trunks is None:
+    if fast:
         visible_m = _furthest_visible_point_compiled(config, context, track_id, position_m,
                                                      arclength_m, nthread)
     if visible_m is None:
         visible_m = furthest_visible_point(
-            path,
+            track_path(context.bank, track_id),
             position_m,
             arclength_m,
-            lambda points: context_sdf(context, track_id, points, xp),
+            lambda points: context_sdf(context, track_id, points, xp, compiled),
             visibility_clearance_m(config, context),
             config.visible_point_step_m,
             config.visible_point_max_ahead_m,
@@ -154,11 +180,18 @@ def _furthest_visible_point_compiled(config: TaskConfig, context: TaskContext, t
                                      position_m, arclength_m, nthread: int):
     """furthest_visible_point for NumPy arrays through the compiled line-of-sight walk, which
     stops at the first blocked line (the array version samples every line): the same point bit
-    for bit. None where the compiled walk does not apply (see furthest_visible_point_compiled)."""
+    for bit, through the scene's grid or past the tracks' own obstacles (context.trunks).
+    None where the grid's walk does not apply (see furthest_visible_point_compiled)."""
     step_m, max_ahead_m = config.visible_point_step_m, config.visible_point_max_ahead_m
     # The target and line sample counts as samples_ahead and furthest_visible_point fix them.
     num_targets = int(math.ceil(max_ahead_m / step_m)) + 1
     los_samples = int(math.ceil(max_ahead_m / (config.visible_point_los_step_m or step_m))) + 1
+    if context.trunks is not None:
+        walk = (obstacles_furthest_visible_point if isinstance(context.trunks, ObstacleSet)
+                else trunks_furthest_visible_point)
+        return walk(context.trunks, context.bank.path, track_id, position_m, arclength_m,
+                    float(visibility_clearance_m(config, context)), step_m, num_targets,
+                    los_samples, nthread)
     return furthest_visible_point_compiled(
         context.sdf_values, context.sdf_origin_m, context.sdf_spacing_m, context.bank.path,
         track_id, position_m, arclength_m, visibility_clearance_m(config, context), step_m,
@@ -183,12 +216,21 @@ def _next_waypoint_position(bank: TrackBank, track_id, next_waypoint, xp):
     return bank.waypoint_positions_m[track_id, index], index
 
 
+def _is_float64(*arrays) -> bool:
+    return all(isinstance(a, np.ndarray) and a.dtype == np.float64 for a in arrays)
+
+
 def _observe(config: TaskConfig, context: TaskContext, physics: PhysicsState, rotation,
-             next_waypoint_m, visible_m, depths_m, xp):
+             next_waypoint_m, visible_m, depths_m, xp, compiled=True):
     """Observation and pooled depth directions (world frame) for the current state."""
-    pooled, directions_body = pool_depths(
-        depths_m, context.ray_directions_body, config.depth_max_range_m, xp)
-    directions_world = xp.sum(rotation[..., None, :, :] * directions_body[..., None, :], axis=-1)
+    if xp is np and compiled and _is_float64(depths_m, rotation):
+        pooled, _, directions_world = pool_depths_world(
+            depths_m, BLOCK_RAYS, context.ray_directions_body, config.depth_max_range_m, rotation)
+    else:
+        pooled, directions_body = pool_depths(
+            depths_m, context.ray_directions_body, config.depth_max_range_m, xp)
+        directions_world = xp.sum(rotation[..., None, :, :] * directions_body[..., None, :],
+                                  axis=-1)
     observation = build_observation(
         config.observation, physics.position_m, rotation, physics.velocity_mps,
         next_waypoint_m, visible_m, pooled, xp)
@@ -197,23 +239,24 @@ def _observe(config: TaskConfig, context: TaskContext, physics: PhysicsState, ro
 
 
 def begin_episodes(config: TaskConfig, context: TaskContext, start: EpisodeStart,
-                   depths_m, speed_limit_mps, xp=np, *, nthread: int = 1):
+                   depths_m, speed_limit_mps, xp=np, *, nthread: int = 1, compiled: bool = True):
     """Task state and first observation of episodes starting at `start`.
 
     depths_m: (N, 144) ray distances at the start state (ignored without depth);
     speed_limit_mps: () or (N,) v_max for these episodes; nthread: threads of the compiled
-    line-of-sight walk (NumPy only).
+    line-of-sight walk (NumPy only); compiled: False for the array expressions (NumPy only).
     Returns (TaskState, observation (N, obs size)).
     """
     physics = PhysicsState(start.position_m, start.quaternion, start.velocity_mps,
                            start.body_rates_radps, start.rotor_speeds_radps)
     rotation = rotation_matrix_from_quaternion(physics.quaternion, xp)
     arclength_m, _, visible_m = _guidance(config, context, start.track_id, start.next_waypoint,
-                                          physics.position_m, start.arclength_m, xp, nthread)
+                                          physics.position_m, start.arclength_m, xp, nthread,
+                                          compiled)
     next_waypoint_m, _ = _next_waypoint_position(context.bank, start.track_id, start.next_waypoint,
                                                  xp)
     observation, _, _ = _observe(config, context, physics, rotation, next_waypoint_m, visible_m,
-                                 depths_m, xp)
+                                 depths_m, xp, compiled)
     num_envs = physics.position_m.shape[0]
     state = TaskState(
         track_id=start.track_id,
@@ -229,8 +272,8 @@ def begin_episodes(config: TaskConfig, context: TaskContext, start: EpisodeStart
 
 def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physics: PhysicsState,
               depths_m, checkpoints: CheckpointStore, store_uniform, xp=np,
-              physics_ok=None, *, nthread: int = 1,
-              checkpoints_in_place: bool = False) -> StepResult:
+              physics_ok=None, *, nthread: int = 1, checkpoints_in_place: bool = False,
+              compiled: bool = True) -> StepResult:
     """Advance the task by one control step after the backend's physics substeps.
 
     depths_m: (N, 144) ray distances (m, -1 for no hit) cast at the new state;
@@ -241,7 +284,9 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
     non-finite state).
     nthread: threads of the compiled line-of-sight walk (NumPy only);
     checkpoints_in_place: write the checkpoint store's rows into the given arrays instead of a
-    copy of them, for a caller that keeps only the returned store (NumPy only).
+    copy of them, for a caller that keeps only the returned store (NumPy only);
+    compiled: False for the array expressions of the SDF and the visible-point search instead of
+    their compiled versions (the same numbers; NumPy only).
     """
     bank = context.bank
     track_id = state.track_id
@@ -250,7 +295,7 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
     # from sliding backwards step by step (along a hairpin's other leg, say).
     arclength_m, distance_m, visible_m = _guidance(config, context, track_id, state.next_waypoint,
                                                    physics.position_m, state.furthest_arclength_m,
-                                                   xp, nthread)
+                                                   xp, nthread, compiled)
 
     # Waypoint passing (eq. 3.20), only while a waypoint is left.
     waypoint_m, waypoint_index = _next_waypoint_position(bank, track_id, state.next_waypoint, xp)
@@ -270,7 +315,7 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
         finite = finite & physics_ok
     termination = termination_flags(
         position_m=physics.position_m,
-        sdf_at_position_m=context_sdf(context, track_id, physics.position_m, xp),
+        sdf_at_position_m=context_sdf(context, track_id, physics.position_m, xp, compiled),
         collision_radius_m=context.collision_radius_m,
         distance_to_path_m=distance_m,
         d_gp_max_m=config.d_gp_max_m,
@@ -286,7 +331,7 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
 
     next_waypoint_m, _ = _next_waypoint_position(bank, track_id, next_waypoint, xp)
     observation, pooled, directions_world = _observe(
-        config, context, physics, rotation, next_waypoint_m, visible_m, depths_m, xp)
+        config, context, physics, rotation, next_waypoint_m, visible_m, depths_m, xp, compiled)
 
     speed_mps = xp.linalg.norm(physics.velocity_mps, axis=-1)
     furthest_arclength_m = xp.maximum(state.furthest_arclength_m, arclength_m)
