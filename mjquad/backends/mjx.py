@@ -408,8 +408,8 @@ class MjxQuadEnv:
         return draw_dynamics(self.config, uniforms, jnp)[0].astype(jnp.float32)
 
     def initial_training_progress(self) -> float:
-        """Training progress the speed limit starts from (1 in evaluation: the final v_max)."""
-        return 1.0 if self.config.eval_mode else float(self.config.training_progress)
+        """Training progress the speed limit starts from (TaskConfig.start_training_progress)."""
+        return self.config.start_training_progress
 
     def reset(self, rng, train_progress=None, variant=None) -> MjxState:
         """A new environment with its checkpoint store in the initial hover states.

@@ -260,12 +260,18 @@ class TaskConfig:
         """Chance to reset from a checkpoint: 0 in evaluation (§4.3.1)."""
         return 0.0 if self.eval_mode else self.checkpoint_reset_probability
 
+    @property
+    def start_training_progress(self) -> float:
+        """The training progress an env starts from: the config's, or 1 in evaluation (which
+        flies at the final v_max)."""
+        return 1.0 if self.eval_mode else float(self.training_progress)
+
     def speed_limit_mps(self, training_progress: float | None = None) -> float:
-        """v_max (m/s) of the schedule at `training_progress` (default: the config's; 1 in eval)."""
+        """v_max (m/s) of the schedule at `training_progress` (default: start_training_progress)."""
         from mjquad.task.curriculum import speed_limit_mps
 
         if training_progress is None:
-            training_progress = 1.0 if self.eval_mode else self.training_progress
+            training_progress = self.start_training_progress
         return float(speed_limit_mps(self.speed_limit_schedule, training_progress))
 
 
