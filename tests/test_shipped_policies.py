@@ -1,6 +1,7 @@
 """The shipped perception-aware policy of each scene family's track 0 still finishes its track in
-at least 90 % of 30 evaluation runs (the bar of policies/README.md), so that a change of the task,
-the observation or the physics that breaks them cannot land unnoticed."""
+at least 90 % of 30 evaluation runs (the bar of policies/README.md), and forest_0 at least 90 % of
+its mean speed, so that a change of the task, the observation or the physics that breaks or slows
+them cannot land unnoticed."""
 
 import pytest
 
