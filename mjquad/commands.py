@@ -61,6 +61,8 @@ def run_eval(args) -> int:
 
 
 def _add_generalize(subparsers) -> None:
+    from mjquad.world.specs import SPECS
+
     parser = subparsers.add_parser(
         "generalize", help="fly policies in unseen procedural forests and on other tracks",
         description="Each policy flies --forests held-out MjQuad-ForestRandom-v0 variants (seeds "
@@ -74,7 +76,9 @@ def _add_generalize(subparsers) -> None:
                         help="policy .npz files or baseline names (polynomial)")
     parser.add_argument("--forests", type=int, default=100, help="held-out forests (default 100)")
     parser.add_argument("--forest-runs", type=int, default=1, help="runs per forest (default 1)")
-    parser.add_argument("--family", default="ForestRandom", choices=["ForestRandom", "MixedRandom"],
+    parser.add_argument("--family", default="ForestRandom",
+                        choices=[spec.family for spec in SPECS.values()
+                                 if spec.is_procedural and spec.version == "v0"],
                         help="procedural family of the held-out variants: ForestRandom "
                              "(default) or MixedRandom (leaning trunks, ceilings, any heading)")
     parser.add_argument("--tracks", nargs="*", default=[], help="further tracks to fly")

@@ -31,10 +31,11 @@ from mjquad.scene.random_forest import ForestDistribution, sample_forest_variant
 from mjquad.task.config import TaskConfig
 from mjquad.world import mixed_random
 from mjquad.world.forest_random import HELD_OUT_FIRST_SEED, variants_world
+from mjquad.world.specs import SPECS
 
 # Procedural families a pilot can be flown in (mjquad generalize --family): their scene name
 # (the label of the evaluation set). Both keep seeds from HELD_OUT_FIRST_SEED on out of training.
-FAMILIES = {"ForestRandom": "forest_random", "MixedRandom": "mixed_random"}
+FAMILIES = {spec.family: spec.scene for spec in SPECS.values() if spec.is_procedural}
 assert mixed_random.HELD_OUT_FIRST_SEED == HELD_OUT_FIRST_SEED
 
 
