@@ -20,6 +20,15 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from mjquad.evaluation.rollout import FlightLog  # noqa: E402
 
 
+def _save(figure, output_path, dpi: int) -> Path:
+    """Write `figure` to `output_path` (its folder made if missing) and free it."""
+    output_path = Path(output_path)
+    output_path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(output_path, dpi=dpi)
+    plt.close(figure)
+    return output_path
+
+
 def _speed_line(axis, xy, speed, norm):
     segments = np.stack([xy[:-1], xy[1:]], axis=1)  # (T, 2, 2)
     lines = LineCollection(segments, cmap="viridis", norm=norm, linewidths=2)
@@ -86,11 +95,7 @@ def flight_figure(log: FlightLog, track, output_path, run: int = 0, sdf_grid=Non
     for axis in panels:
         axis.set_xlabel("time [s]")
         axis.grid(alpha=0.3)
-    output_path = Path(output_path)
-    output_path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(output_path, dpi=90)
-    plt.close(figure)
-    return output_path
+    return _save(figure, output_path, dpi=90)
 
 
 def comparison_figure(comparison, output_path) -> Path:
@@ -111,11 +116,7 @@ def comparison_figure(comparison, output_path) -> Path:
     axis.set_ylabel("best flight time [s]")
     axis.legend(fontsize=8)
     axis.grid(axis="y", alpha=0.3)
-    output_path = Path(output_path)
-    output_path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(output_path, dpi=90)
-    plt.close(figure)
-    return output_path
+    return _save(figure, output_path, dpi=90)
 
 
 def speed_terms_figure(rows, output_path) -> Path:
@@ -140,11 +141,7 @@ def speed_terms_figure(rows, output_path) -> Path:
         axis.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
     figure.tight_layout()
-    output_path = Path(output_path)
-    output_path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(output_path, dpi=110)
-    plt.close(figure)
-    return output_path
+    return _save(figure, output_path, dpi=110)
 
 
 def robustness_figure(rows, output_path) -> Path:
@@ -177,11 +174,7 @@ def robustness_figure(rows, output_path) -> Path:
             panel.legend(handles, [line.get_label() for line in handles], fontsize=8,
                          loc="lower left")
     figure.tight_layout()
-    output_path = Path(output_path)
-    output_path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(output_path, dpi=100)
-    plt.close(figure)
-    return output_path
+    return _save(figure, output_path, dpi=100)
 
 
 def success_against_speed_figure(rows, output_path) -> Path:
@@ -199,9 +192,8 @@ def success_against_speed_figure(rows, output_path) -> Path:
                        [row.success_rate for row in baseline], "k--o",
                        label="polynomial, time-scaled")
         for index, row in enumerate(r for r in chosen if not r.pilot.startswith("polynomial@")):
-            label = Path(row.pilot).stem if row.pilot.endswith(".npz") else row.pilot
             panel.plot([row.mean_speed_mps], [row.success_rate], "s", color=f"C{index % 10}",
-                       label=label)
+                       label=row.pilot)
         panel.set_ylim(-0.05, 1.05)
         panel.set_xlim(left=0.0)
         panel.set_xlabel("mean speed [m/s]")
@@ -210,8 +202,4 @@ def success_against_speed_figure(rows, output_path) -> Path:
         panel.grid(alpha=0.3)
         panel.legend(fontsize=7, loc="lower left")
     figure.tight_layout()
-    output_path = Path(output_path)
-    output_path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(output_path, dpi=100)
-    plt.close(figure)
-    return output_path
+    return _save(figure, output_path, dpi=100)
