@@ -24,34 +24,25 @@ per seed.
 
 from __future__ import annotations
 
-import hashlib
 import math
-import os
-import warnings
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
-from mjquad.fileio import UnreadableCacheWarning, UnreadableFileError, atomic_write, read_npz
+from mjquad.fileio import UnreadableFileError, atomic_write, read_npz
 from mjquad.scene.forest import ForestParams, place_trunks
 from mjquad.scene.mjcf import SceneDescription, ground_plane, vertical_capsule
+from mjquad.scene.variant_cache import cache_folder, fill_cache, first_plannable, through_cache
 from mjquad.sdf.analytic import Primitives
 from mjquad.sdf.bake import BakeParams, grid_layout
 from mjquad.sdf.grid import SDFGrid
 from mjquad.track import clearances
-from mjquad.track.planner import PlannerError, PlannerSettings, plan_guiding_path
+from mjquad.track.planner import PlannerSettings, plan_guiding_path
 from mjquad.track.schema import Track
 
 SCENE_NAME = "forest_random"
-# Redraws of a seed whose track cannot be planned before giving up (never needed in practice:
-# the removal of trunks near the waypoints leaves every leg a way through).
-_MAX_REDRAWS = 20
-# Fewer seeds than this are drawn in the calling process (a pool costs more to start).
-_POOL_MIN_SEEDS = 32
 # Part of the cache key: raise it whenever the drawing of a variant changes.
 CACHE_VERSION = 1
 
@@ -217,24 +208,16 @@ def sample_forest_variant(seed: int, distribution: ForestDistribution = ForestDi
     shipped platform's), which the track's clearances build on. Raises PlannerError only if
     every redraw fails."""
     radius = collision_radius_or_shipped(collision_radius_m)
-    error = None
-    for attempt in range(_MAX_REDRAWS):
-        try:
-            return _attempt(int(seed), attempt, distribution, radius)
-        except PlannerError as failure:
-            error = failure
-    raise PlannerError(f"{SCENE_NAME} seed {seed}: no track could be planned in {_MAX_REDRAWS} "
-                       f"draws (last: {error})")
+    return first_plannable(SCENE_NAME, seed,
+                           lambda attempt: _attempt(int(seed), attempt, distribution, radius))
 
 
 def cache_dir(distribution: ForestDistribution = ForestDistribution(),
               collision_radius_m: float | None = None) -> Path:
     """Where drawn variants are kept: $MJQUAD_CACHE (default ~/.cache/mjquad)/forest_random/<hash
     of the distribution, the collision radius and this module's version of the drawing>/."""
-    root = Path(os.environ.get("MJQUAD_CACHE", Path.home() / ".cache" / "mjquad"))
-    radius = collision_radius_or_shipped(collision_radius_m)
-    key = hashlib.sha256(f"{CACHE_VERSION} {radius!r} {distribution!r}".encode()).hexdigest()[:16]
-    return root / SCENE_NAME / key
+    return cache_folder(SCENE_NAME, CACHE_VERSION, collision_radius_or_shipped(collision_radius_m),
+                        distribution)
 
 
 def _save_variant(path: Path, variant: ForestVariant) -> None:
@@ -306,19 +289,9 @@ def cached_forest_variant(seed: int, distribution: ForestDistribution = ForestDi
     machine. An unreadable or inconsistent cache file is drawn again (with a one-line warning
     naming it); an unwritable cache folder only costs the caching."""
     radius = collision_radius_or_shipped(collision_radius_m)
-    path = cache_dir(distribution, radius) / f"{int(seed)}.npz"
-    if path.is_file():
-        try:
-            return _load_variant(path, int(seed))
-        except (OSError, UnreadableFileError) as error:
-            warnings.warn(f"{error}; drawing the variant again", UnreadableCacheWarning,
-                          stacklevel=2)
-    variant = sample_forest_variant(seed, distribution, radius)
-    try:
-        _save_variant(path, variant)
-    except OSError:
-        pass
-    return variant
+    return through_cache(cache_dir(distribution, radius) / f"{int(seed)}.npz",
+                         lambda path: _load_variant(path, int(seed)),
+                         lambda: sample_forest_variant(seed, distribution, radius), _save_variant)
 
 
 def sample_forest_variants(seeds, distribution: ForestDistribution = ForestDistribution(),
@@ -327,21 +300,14 @@ def sample_forest_variants(seeds, distribution: ForestDistribution = ForestDistr
     """The variants of several seeds, in order, through the cache (cached_forest_variant), for
     collision_radius_m (default: the shipped platform's).
 
-    processes: worker processes for the seeds not cached yet (None or 1: this process). The
-    workers are spawned, not forked (the caller may already run JAX's threads, which fork
-    breaks), so a script that asks for them must guard its top level with
-    `if __name__ == "__main__":`, as the `mjquad` command does.
+    processes: worker processes for the seeds not cached yet (None or 1: this process); see
+    mjquad.scene.variant_cache.fill_cache (guard the script's top level with
+    `if __name__ == "__main__":`).
     """
     seeds = [int(seed) for seed in seeds]
     radius = collision_radius_or_shipped(collision_radius_m)
-    folder = cache_dir(distribution, radius)
-    missing = [seed for seed in seeds if not (folder / f"{seed}.npz").is_file()]
-    workers = 1 if processes is None else int(processes)
-    if workers > 1 and len(missing) >= _POOL_MIN_SEEDS:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            list(pool.map(cached_forest_variant, missing, [distribution] * len(missing),
-                          [radius] * len(missing),
-                          chunksize=max(1, len(missing) // (4 * workers))))
+    fill_cache(cache_dir(distribution, radius), seeds, cached_forest_variant, distribution, radius,
+               processes)
     return [cached_forest_variant(seed, distribution, radius) for seed in seeds]
 
 

@@ -33,35 +33,27 @@ atomic file per seed.
 
 from __future__ import annotations
 
-import hashlib
 import math
-import os
-import warnings
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
-from mjquad.fileio import UnreadableCacheWarning, atomic_write, read_npz
+from mjquad.fileio import UnreadableFileError, atomic_write, read_npz
 from mjquad.scene.forest import ForestParams, place_trunks
 from mjquad.scene.random_forest import (cached_track, collision_radius_or_shipped,
                                         draw_track_points)
 from mjquad.scene.mjcf import SceneDescription, ground_plane
+from mjquad.scene.variant_cache import cache_folder, fill_cache, first_plannable, through_cache
 from mjquad.sdf.bake import BakeParams, grid_layout
 from mjquad.sdf.grid import SDFGrid
 from mjquad.task.mixed_obstacles import TrackObstacles, box_distances, capsule_distances
 from mjquad.track import clearances
-from mjquad.track.planner import PlannerError, PlannerSettings, plan_guiding_path
+from mjquad.track.planner import PlannerSettings, plan_guiding_path
 from mjquad.track.schema import Track
 
 SCENE_NAME = "mixed_random"
-# Redraws of a seed whose track cannot be planned before giving up.
-_MAX_REDRAWS = 20
-# Fewer seeds than this are drawn in the calling process (a pool costs more to start).
-_POOL_MIN_SEEDS = 32
 # Part of the cache key: raise it whenever the drawing of a variant changes.
 CACHE_VERSION = 2
 
@@ -383,24 +375,16 @@ def sample_mixed_variant(seed: int, distribution: MixedDistribution = MixedDistr
     shipped platform's), which the clearances of the track build on. Raises PlannerError only
     if every redraw fails."""
     radius = collision_radius_or_shipped(collision_radius_m)
-    error = None
-    for attempt in range(_MAX_REDRAWS):
-        try:
-            return _attempt(int(seed), attempt, distribution, radius)
-        except PlannerError as failure:
-            error = failure
-    raise PlannerError(f"{SCENE_NAME} seed {seed}: no track could be planned in {_MAX_REDRAWS} "
-                       f"draws (last: {error})")
+    return first_plannable(SCENE_NAME, seed,
+                           lambda attempt: _attempt(int(seed), attempt, distribution, radius))
 
 
 def cache_dir(distribution: MixedDistribution = MixedDistribution(),
               collision_radius_m: float | None = None) -> Path:
     """Where drawn variants are kept: $MJQUAD_CACHE (default ~/.cache/mjquad)/mixed_random/<hash
     of the distribution, the collision radius and this module's version of the drawing>/."""
-    root = Path(os.environ.get("MJQUAD_CACHE", Path.home() / ".cache" / "mjquad"))
-    radius = collision_radius_or_shipped(collision_radius_m)
-    key = hashlib.sha256(f"{CACHE_VERSION} {radius!r} {distribution!r}".encode()).hexdigest()[:16]
-    return root / SCENE_NAME / key
+    return cache_folder(SCENE_NAME, CACHE_VERSION, collision_radius_or_shipped(collision_radius_m),
+                        distribution)
 
 
 _OBSTACLE_FIELDS = ("capsule_start_m", "capsule_end_m", "capsule_radius_m", "box_centre_m",
@@ -422,7 +406,17 @@ def _save_variant(path: Path, variant: MixedVariant) -> None:
 
 
 def _load_variant(path: Path, seed: int) -> MixedVariant:
+    """The variant stored at `path`; UnreadableFileError (naming the file) for any damage."""
     stored = read_npz(path, "procedural mixed-world cache file")
+    try:
+        return _variant_from_arrays(stored, seed)
+    except KeyError as error:
+        raise UnreadableFileError(f"{path}: field {error} is missing") from None
+    except (ValueError, TypeError) as error:
+        raise UnreadableFileError(f"{path}: {error}") from None
+
+
+def _variant_from_arrays(stored: dict, seed: int) -> MixedVariant:
     ceiling = float(stored["ceiling_m"])
     obstacles = TrackObstacles(*(stored[name] for name in _OBSTACLE_FIELDS),
                                ceiling_m=None if math.isnan(ceiling) else ceiling)
@@ -437,19 +431,9 @@ def cached_mixed_variant(seed: int, distribution: MixedDistribution = MixedDistr
     """sample_mixed_variant through the cache (cache_dir): drawn once per seed and machine. An
     unreadable cache file is drawn again; an unwritable cache folder only costs the caching."""
     radius = collision_radius_or_shipped(collision_radius_m)
-    path = cache_dir(distribution, radius) / f"{int(seed)}.npz"
-    if path.is_file():
-        try:
-            return _load_variant(path, int(seed))
-        except (OSError, ValueError, KeyError) as error:  # damaged or foreign: draw it again
-            warnings.warn(f"{path}: {error}; drawing the variant again", UnreadableCacheWarning,
-                          stacklevel=2)
-    variant = sample_mixed_variant(seed, distribution, radius)
-    try:
-        _save_variant(path, variant)
-    except OSError:
-        pass
-    return variant
+    return through_cache(cache_dir(distribution, radius) / f"{int(seed)}.npz",
+                         lambda path: _load_variant(path, int(seed)),
+                         lambda: sample_mixed_variant(seed, distribution, radius), _save_variant)
 
 
 def sample_mixed_variants(seeds, distribution: MixedDistribution = MixedDistribution(),
@@ -457,19 +441,13 @@ def sample_mixed_variants(seeds, distribution: MixedDistribution = MixedDistribu
                           collision_radius_m: float | None = None) -> list[MixedVariant]:
     """The variants of several seeds, in order, through the cache (cached_mixed_variant).
 
-    processes: worker processes for the seeds not cached yet (None or 1: this process); they
-    are spawned, as in mjquad.scene.random_forest.sample_forest_variants (guard the script's
-    top level with `if __name__ == "__main__":`)."""
+    processes: worker processes for the seeds not cached yet (None or 1: this process); see
+    mjquad.scene.variant_cache.fill_cache (guard the script's top level with
+    `if __name__ == "__main__":`)."""
     seeds = [int(seed) for seed in seeds]
     radius = collision_radius_or_shipped(collision_radius_m)
-    folder = cache_dir(distribution, radius)
-    missing = [seed for seed in seeds if not (folder / f"{seed}.npz").is_file()]
-    workers = 1 if processes is None else int(processes)
-    if workers > 1 and len(missing) >= _POOL_MIN_SEEDS:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            list(pool.map(cached_mixed_variant, missing, [distribution] * len(missing),
-                          [radius] * len(missing),
-                          chunksize=max(1, len(missing) // (4 * workers))))
+    fill_cache(cache_dir(distribution, radius), seeds, cached_mixed_variant, distribution, radius,
+               processes)
     return [cached_mixed_variant(seed, distribution, radius) for seed in seeds]
 
 
