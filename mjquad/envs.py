@@ -44,6 +44,8 @@ A new version is added whenever dynamics, observation or reward change; old ones
 
 from __future__ import annotations
 
+import warnings
+
 import gymnasium
 
 # The registry lives in the world layer (the backends read it too); these names are the public
@@ -61,6 +63,12 @@ from mjquad.world.specs import (  # noqa: F401
     parse_env_id,
     resolve_tracks,
 )
+
+
+# Gymnasium's make() tells a user of any older version to upgrade; -v0 is the thesis's task, kept
+# on purpose beside -v1 (README, "Speed"), so that advice would be wrong for these IDs alone.
+UPGRADE_ADVICE = r"(?s).*The environment MjQuad-\S+ is out of date"
+warnings.filterwarnings("ignore", message=UPGRADE_ADVICE)
 
 
 def register_envs() -> None:

@@ -83,3 +83,31 @@ def test_spec_errors_name_the_id_and_the_keyword():
         get_spec("MjQuad-Racing-v0").world(num_variants=4)
     with pytest.raises(UnknownTrackError, match="field 'scene' = 'forest': a track of another"):
         get_spec("MjQuad-Racing-v0").world(track="forest_0")
+
+
+def test_making_a_thesis_exact_v0_env_gives_no_advice_to_upgrade():
+    import subprocess
+    import sys
+    import warnings
+
+    from mjquad.envs import UPGRADE_ADVICE
+
+    def upgrade_advice(package_filter: bool) -> list[str]:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.resetwarnings()  # no test-runner filters: every warning is recorded...
+            warnings.simplefilter("always")
+            if package_filter:  # ...but the one the package installs at import
+                warnings.filterwarnings("ignore", message=UPGRADE_ADVICE)
+            gymnasium.make("MjQuad-Office-v0").close()
+        return [str(w.message) for w in caught if "out of date" in str(w.message)]
+
+    assert any("MjQuad-Office-v0" in message for message in upgrade_advice(package_filter=False))
+    assert upgrade_advice(package_filter=True) == []
+    # The filter installed at import, in a fresh interpreter (pytest drops filters set while it
+    # collects): a plain script that makes a -v0 env prints no advice.
+    script = ("import warnings, gymnasium, mjquad; warnings.simplefilter('always', append=True); "
+              "gymnasium.make('MjQuad-Office-v0').close()")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "out of date" not in result.stderr
