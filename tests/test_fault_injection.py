@@ -147,6 +147,23 @@ def test_an_inconsistent_forest_cache_file_is_drawn_again(field, value, message)
     np.testing.assert_array_equal(cached_forest_variant(seed).trunk_radius_m, fresh.trunk_radius_m)
 
 
+def test_a_mixed_world_cache_file_without_a_field_is_drawn_again_with_its_name():
+    from mjquad.scene.random_mixed import cache_dir, cached_mixed_variant, sample_mixed_variant
+
+    seed = 3
+    cached_mixed_variant(seed)
+    path = cache_dir() / f"{seed}.npz"
+    with np.load(path) as stored:
+        arrays = {name: stored[name] for name in stored.files if name != "box_half_m"}
+    np.savez(path, **arrays)
+    with pytest.warns(UnreadableCacheWarning) as caught:
+        variant = cached_mixed_variant(seed)
+    assert str(caught[0].message) == f"{path}: field 'box_half_m' is missing; drawing the variant again"
+    fresh = sample_mixed_variant(seed)
+    np.testing.assert_array_equal(variant.obstacles.box_half_m, fresh.obstacles.box_half_m)
+    with np.load(path) as stored:  # the file is whole again
+        np.testing.assert_array_equal(stored["box_half_m"], fresh.obstacles.box_half_m)
+
 # ----- policy files -----
 
 def test_a_text_file_named_npz_is_not_a_pickle_problem(tmp_path):
