@@ -77,8 +77,8 @@ def _add_generalize(subparsers) -> None:
     parser.add_argument("--forests", type=int, default=100, help="held-out forests (default 100)")
     parser.add_argument("--forest-runs", type=int, default=1, help="runs per forest (default 1)")
     parser.add_argument("--family", default="ForestRandom",
-                        choices=[spec.family for spec in SPECS.values()
-                                 if spec.is_procedural and spec.version == "v0"],
+                        choices=list(dict.fromkeys(spec.family for spec in SPECS.values()
+                                                   if spec.is_procedural)),
                         help="procedural family of the held-out variants: ForestRandom "
                              "(default) or MixedRandom (leaning trunks, ceilings, any heading)")
     parser.add_argument("--tracks", nargs="*", default=[], help="further tracks to fly")
