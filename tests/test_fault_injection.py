@@ -164,6 +164,7 @@ def test_a_mixed_world_cache_file_without_a_field_is_drawn_again_with_its_name()
     with np.load(path) as stored:  # the file is whole again
         np.testing.assert_array_equal(stored["box_half_m"], fresh.obstacles.box_half_m)
 
+
 # ----- policy files -----
 
 def test_a_text_file_named_npz_is_not_a_pickle_problem(tmp_path):
