@@ -42,7 +42,7 @@ def test_checkpoint_starts_read_the_depth_a_cast_gives():
     env = make_env(ENV_ID, track=TRACK, checkpoint_reset_probability=1.0)
     states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 6))
     assert np.asarray(states.info["from_checkpoint"]).all()
-    qpos = np.asarray(states.physics.qpos)[:, env.index.qpos_slice]
+    qpos = np.asarray(states.physics.qpos)[:, env.physics_index.qpos_slice]
     cast = jax.jit(jax.vmap(env.cast_depths))(jnp.asarray(qpos[:, 0:3]),
                                               jnp.asarray(qpos[:, 3:7]))
     expected = np.asarray(env.pooled_depths(cast))  # (6, 16)

@@ -24,7 +24,9 @@ pooled depth stored beside each checkpoint state (mjquad.backends.mjx_start_dept
 The model is built with backend="mjx" (plain motors, no plugin) and sensors and contacts
 disabled: the camera rangefinder would otherwise run at every substep, and collisions come from
 the SDF. Obstacles are static world geoms, so the rays read their poses from one forward pass at
-construction (`_scene_data`) instead of from the stepped data.
+construction (`_scene_data`) instead of from the stepped data, and the simulation steps a model
+of the drone alone (`physics_model`, `physics_index` its addresses; world_model's drone_only, as
+on the CPU backend): the same dynamics without carrying and recomputing the obstacles' poses.
 
 Bad actions: an action holding NaN or inf does not raise (a jitted step cannot). The step runs
 with a zero action instead and the episode terminates as a non-finite state (collision reward,
@@ -130,7 +132,7 @@ class MjxState(NamedTuple):
     truncated: jax.Array  # () float32, 1.0 at the time limit without termination
     metrics: dict  # name -> () float32: "reward/<term>" (scaled, sum = reward), flags, speed, ...
     info: dict  # "terminal_obs" (obs_size,), "train_progress" (), "nonfinite_action" (), ...
-    physics: mjx.Data  # the MJX simulation (drone state in qpos/qvel)
+    physics: mjx.Data  # the MJX simulation of the drone alone (state in qpos/qvel)
     rotor_speeds_radps: jax.Array  # (4,) motor state of the CTBR twin
     drag_coefficients: jax.Array  # (3,) N s/m of this episode
     task: TaskState  # fields (1, ...)
@@ -171,16 +173,25 @@ class MjxQuadEnv:
         self.model = build_mjx_model(self.world)
         self.index = quad_index(self.model)
         self.mjx_model = mjx.put_model(self.model)
-        # One CPU forward pass places the static geoms, for the simulation and for the rays.
+        # One CPU forward pass places the static geoms for the rays.
         forward = mujoco.MjData(self.model)
         mujoco.mj_forward(self.model, forward)
         self._scene_data = mjx.put_data(self.model, forward)
+        # The simulation steps the drone alone: the static geoms change nothing in its dynamics
+        # (contacts are off), but the full model would carry their poses in every environment's
+        # state (7 of its 10 kB in the forest) and recompute them in every RK4 stage.
+        self.physics_model = world_model(self.world, "mjx", drone_only=True)
+        self.physics_index = quad_index(self.physics_model)
+        self._mjx_physics_model = mjx.put_model(self.physics_model)
+        physics_forward = mujoco.MjData(self.physics_model)
+        mujoco.mj_forward(self.physics_model, physics_forward)
+        self._physics_start = mjx.put_data(self.physics_model, physics_forward)
         self._fixed_checkpoints = self.world.fixed_checkpoints
         self._ray_scene = (None if self.world.context.trunks is not None
                            else self._build_ray_scene(forward, max_ray_candidates))
         self._mesh_scene = (None if self._ray_scene is None
                             else self._build_mesh_scene(forward))
-        self._substep = make_mjx_substep(self.model, self.platform)
+        self._substep = make_mjx_substep(self.physics_model, self.platform)
         self._context = context_as(self.world.context, jnp)  # every array on the JAX device
         self._trunks = self._context.trunks  # None: the scene's static obstacles
         self._enabled_tracks = jnp.asarray(self.world.enabled_tracks)
@@ -248,9 +259,9 @@ class MjxQuadEnv:
     # ----- physics: the backend's own part -----
     def _write_start(self, position_m, quaternion, velocity_mps, body_rates_radps) -> mjx.Data:
         """Fresh simulation data holding the start state (each argument without batch axis)."""
-        data = self._scene_data
-        qpos = data.qpos.at[self.index.qpos_slice].set(jnp.concatenate([position_m, quaternion]))
-        qvel = data.qvel.at[self.index.qvel_slice].set(
+        data, index = self._physics_start, self.physics_index
+        qpos = data.qpos.at[index.qpos_slice].set(jnp.concatenate([position_m, quaternion]))
+        qvel = data.qvel.at[index.qvel_slice].set(
             jnp.concatenate([velocity_mps, body_rates_radps]))
         return data.replace(qpos=qpos, qvel=qvel)
 
@@ -259,14 +270,15 @@ class MjxQuadEnv:
         episode's true dynamics (None: nominal)."""
         def substep(_, carry):
             data, rotor_speeds = carry
-            return self._substep(self.mjx_model, data, command, rotor_speeds, drag, dynamics)
+            return self._substep(self._mjx_physics_model, data, command, rotor_speeds, drag,
+                                 dynamics)
 
         return jax.lax.fori_loop(0, self.config.physics_substeps, substep, (data, rotor_speeds))
 
     def _read(self, data: mjx.Data, rotor_speeds) -> PhysicsState:
         """The drone's state with a batch axis of 1."""
-        qpos = data.qpos[self.index.qpos_slice]
-        qvel = data.qvel[self.index.qvel_slice]
+        qpos = data.qpos[self.physics_index.qpos_slice]
+        qvel = data.qvel[self.physics_index.qvel_slice]
         return PhysicsState(qpos[None, 0:3], qpos[None, 3:7], qvel[None, 0:3], qvel[None, 3:6],
                             rotor_speeds[None, :])
 
