@@ -77,6 +77,12 @@ def make_rollout(env, num_steps: int):
     return jax.jit(rollout, donate_argnums=0)
 
 
+def repeat_keys(key, repeats: int) -> list:
+    """One key per timed repeat, made before any timer starts: the first eager fold_in compiles
+    a small program of its own (≈0.3 s on the CPU), which a timed run must not include."""
+    return jax.block_until_ready([jax.random.fold_in(key, repeat) for repeat in range(repeats)])
+
+
 def state_bytes(states) -> int:
     return sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(states))
 
@@ -95,9 +101,9 @@ def measure(env, num_envs: int, num_steps: int, repeats: int, seed: int) -> dict
     states, finished = compiled(states, key)  # warm-up run
     jax.block_until_ready(states)
     best_s = float("inf")
-    for repeat in range(repeats):
+    for repeat_key in repeat_keys(key, repeats):
         start = time.perf_counter()
-        states, finished = compiled(states, jax.random.fold_in(key, repeat))
+        states, finished = compiled(states, repeat_key)
         jax.block_until_ready(finished)
         best_s = min(best_s, time.perf_counter() - start)
     return {

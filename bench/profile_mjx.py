@@ -30,10 +30,9 @@ import time
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from bench_json import emit_figure, jax_device
-from bench_mjx_env import state_bytes, versions
+from bench_mjx_env import repeat_keys, state_bytes, versions
 from mjquad.backends.mjx import make_env
 from mjquad.backends.mjx_start_depths import record_checkpoint_depths
 from mjquad.quad.controller import normalized_to_ctbr
@@ -67,9 +66,9 @@ def time_scanned(body, carry, key, num_steps: int, repeats: int) -> float:
     compiled = jax.jit(run).lower(carry, key).compile()
     jax.block_until_ready(compiled(carry, key))
     best = float("inf")
-    for repeat in range(repeats):
+    for repeat_key in repeat_keys(key, repeats):
         start = time.perf_counter()
-        jax.block_until_ready(compiled(carry, jax.random.fold_in(key, repeat)))
+        jax.block_until_ready(compiled(carry, repeat_key))
         best = min(best, time.perf_counter() - start)
     return best
 
@@ -180,7 +179,7 @@ def profile_ppo(env, num_envs: int, repeats: int, seed: int) -> dict:
         return min(times)
 
     rollout = trainer._parallel(lambda s: trainer._rollout(s)[1:])
-    seconds["rollout"] = best_of(jax.jit(rollout).lower(state).compile(), state)
+    seconds["rollout"] = best_of(rollout.lower(state).compile(), state)
 
     obs = state.env_state.obs[0]  # (N, obs)
     params = jax.tree.map(lambda leaf: leaf[0], state.params)
@@ -206,20 +205,18 @@ def profile_ppo(env, num_envs: int, repeats: int, seed: int) -> dict:
                              rewards, values, successors, flags)
 
     seconds["SGD epochs"] = best_of(*sgd_epochs(trainer, state, key))
-    whole = trainer._chunk(1)
     counts = jnp.ones((config.num_shards,), jnp.int32)
-    jax.block_until_ready(whole(state, counts))
-    seconds["whole update"] = best_of(lambda s: whole(s, counts), state)
+    seconds["whole update"] = best_of(trainer._chunk(1).lower(state, counts).compile(), state,
+                                      counts)
     return {"seconds_per_update": seconds, "steps_per_update": config.steps_per_update}
 
 
 def sgd_epochs(trainer, state, key):
-    """The compiled epochs of minibatch SGD of one update on a random rollout, and its
+    """The compiled SGD epochs of one update (the trainer's own) on a random rollout, and its
     arguments (for best_of)."""
     from mjquad_train.jax_ppo import Transition
 
-    config = trainer.config
-    samples = trainer.envs_per_shard * config.num_steps
+    samples = trainer.envs_per_shard * trainer.config.num_steps
     keys = jax.random.split(key, 4)
     batch = Transition(
         obs_norm=jax.random.normal(keys[0], (1, samples, trainer.obs_size)),
@@ -228,23 +225,14 @@ def sgd_epochs(trainer, state, key):
         reward=jnp.zeros((1, samples)), terminated=jnp.zeros((1, samples)),
         done=jnp.zeros((1, samples)), terminal_value=jnp.zeros((1, samples)))
     advantages = jax.random.normal(keys[3], (1, samples))
-    returns = advantages
 
-    def epochs(params, opt_state, batch, advantages, returns, key):
-        def epoch(carry, epoch_key):
-            order = jax.random.permutation(epoch_key, samples)
-            minibatches = jax.tree.map(
-                lambda x: x[order].reshape(config.num_minibatches, trainer.minibatch_size,
-                                           *x.shape[1:]), (batch, advantages, returns))
-            return jax.lax.scan(trainer._minibatch_step, carry, minibatches)
-        (params, _), _ = jax.lax.scan(epoch, (params, opt_state),
-                                      jax.random.split(key, config.update_epochs))
+    def epochs(params, opt_state, samples, key):
+        (params, _), _ = trainer._sgd_epochs(params, opt_state, samples, key)
         return params
 
-    compiled_fn = trainer._parallel(epochs)
-    keys = trainer._broadcast(key)
-    args = (state.params, state.opt_state, batch, advantages, returns, keys)
-    return jax.jit(compiled_fn).lower(*args).compile(), *args
+    args = (state.params, state.opt_state, (batch, advantages, advantages),
+            trainer._broadcast(key))
+    return trainer._parallel(epochs).lower(*args).compile(), *args
 
 
 def main():
@@ -283,5 +271,4 @@ def main():
 
 
 if __name__ == "__main__":
-    np.set_printoptions(precision=4)
     main()

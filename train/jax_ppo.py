@@ -417,6 +417,20 @@ class JaxPPO:
         policy["log_std"] = jnp.maximum(policy["log_std"], math.log(self.config.policy_std_min))
         return {**params, "policy": policy}
 
+    def _sgd_epochs(self, params, opt_state, samples, key):
+        """update_epochs passes of minibatch SGD over one shard's samples (Transition, advantages,
+        returns), each pass in a fresh random order. Returns ((params, opt_state), diagnostics)."""
+        cfg = self.config
+
+        def epoch(carry, epoch_key):
+            order = jax.random.permutation(epoch_key, self.envs_per_shard * cfg.num_steps)
+            minibatches = jax.tree.map(
+                lambda x: x[order].reshape(cfg.num_minibatches, self.minibatch_size, *x.shape[1:]), samples
+            )
+            return jax.lax.scan(self._minibatch_step, carry, minibatches)
+
+        return jax.lax.scan(epoch, (params, opt_state), jax.random.split(key, cfg.update_epochs))
+
     def _update_shard(self, state: TrainState, _=None):
         """One PPO update: rollout, normalizer merge, GAE, epochs of minibatch SGD. Returns (state, log)."""
         cfg = self.config
@@ -433,18 +447,8 @@ class JaxPPO:
         obs_stats = merge_moments(state.obs_stats, global_mean, global_var, jax.lax.psum(rollout_stats.count, AXIS))
 
         samples = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), (transitions, advantages, returns))
-
-        def epoch(carry, epoch_key):
-            order = jax.random.permutation(epoch_key, self.envs_per_shard * cfg.num_steps)
-            minibatches = jax.tree.map(
-                lambda x: x[order].reshape(cfg.num_minibatches, self.minibatch_size, *x.shape[1:]), samples
-            )
-            return jax.lax.scan(self._minibatch_step, carry, minibatches)
-
         rng, shuffle_key = jax.random.split(state.rng)
-        (params, opt_state), diagnostics = jax.lax.scan(
-            epoch, (state.params, state.opt_state), jax.random.split(shuffle_key, cfg.update_epochs)
-        )
+        (params, opt_state), diagnostics = self._sgd_epochs(state.params, state.opt_state, samples, shuffle_key)
         log = {name: jax.lax.pmean(value.mean(), AXIS) for name, value in diagnostics.items()}
         log.update({name: jax.lax.psum(value, AXIS) for name, value in log_sums.items()})
         log["learning_rate"] = self.learning_rate(state.update_step * cfg.update_epochs * cfg.num_minibatches)
