@@ -77,6 +77,11 @@ def make_rollout(env, num_steps: int):
     return jax.jit(rollout, donate_argnums=0)
 
 
+def shown_tracks(names) -> str:
+    """The track names, or the first three and the count of a procedural world's many."""
+    return str(names) if len(names) <= 8 else f"{names[:3]} ... ({len(names)} tracks)"
+
+
 def repeat_keys(key, repeats: int) -> list:
     """One key per timed repeat, made before any timer starts: the first eager fold_in compiles
     a small program of its own (≈0.3 s on the CPU), which a timed run must not include."""
@@ -126,9 +131,7 @@ def main():
                   (("num_variants", args.num_variants), ("processes", args.processes))
                   if value is not None}
     env = make_env(args.env_id, track=args.track, observation=args.observation, **procedural)
-    names = env.track_names
-    shown = names if len(names) <= 8 else f"{names[:3]} ... ({len(names)} tracks)"
-    print(f"env: {args.env_id}, tracks {shown}, depth rays: {env.depth_caster}, "
+    print(f"env: {args.env_id}, tracks {shown_tracks(env.track_names)}, depth rays: {env.depth_caster}, "
           f"observation {env.observation_size}, "
           f"depth {'on' if env.config.uses_depth else 'off'}, {env.config.physics_substeps} "
           f"substeps of {env.config.physics_dt_s * 1e3:.1f} ms, {env.model.ngeom} geoms")

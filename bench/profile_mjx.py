@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 
 from bench_json import emit_figure, jax_device
-from bench_mjx_env import repeat_keys, state_bytes, versions
+from bench_mjx_env import repeat_keys, shown_tracks, state_bytes, versions
 from mjquad.backends.mjx import make_env
 from mjquad.backends.mjx_start_depths import record_checkpoint_depths
 from mjquad.quad.controller import normalized_to_ctbr
@@ -241,7 +241,7 @@ def main():
     print(f"device: {jax.devices()[0].device_kind} ({jax.default_backend()})")
     print(versions())
     env = make_env(args.env_id, track=args.track)
-    print(f"env: {args.env_id}, tracks {env.track_names}, depth rays: {env.depth_caster}, "
+    print(f"env: {args.env_id}, tracks {shown_tracks(env.track_names)}, depth rays: {env.depth_caster}, "
           f"{env.config.physics_substeps} substeps; {args.steps} iterations a piece, best of "
           f"{args.repeats}")
     columns = ENV_PIECES + ("rest", "whole step")

@@ -8,6 +8,9 @@ geoms of each geom type with jax.lax.top_k, and (3) intersects the rays analytic
 only. A geom whose distance exceeds the ray range cannot give a hit within it, so the result is
 exact as long as no more than `max_candidates` geoms of a type lie within range;
 `RayCastResult.culled_in_range` counts the in-range geoms that were dropped (0: exact result).
+The intersections are written out component by component (mjquad.backends.ray_geometry), and
+so are the rotations into the geoms' frames, which geoms on the world's axes skip: an einsum or
+a sum over an axis of 3 per ray-geom pair made the casts 6-8x slower on JAX's CPU backend.
 
 Semantics follow mj_ray as mjquad.backends.static_rays (the CPU caster) does: the geoms are the
 ones mj_ray tests (static geoms included, every group, not fully transparent, not on the excluded
@@ -45,8 +48,6 @@ from mjquad.backends.ray_geometry import (  # noqa: F401  (re-exported for calle
     BOUND_MARGIN_M,
     MIN_VALUE,
     _dot,
-    _first_nonnegative,
-    _sphere_roots,
     ray_box,
     ray_capsule,
     ray_plane,
@@ -120,6 +121,12 @@ class GeomGroup:
     @property
     def culled(self) -> bool:
         return self.num_candidates < len(self.geom_ids)
+
+    @property
+    def axis_aligned(self) -> bool:
+        """Every geom's frame is the world's (the forest's trunks, the office's walls): the rays
+        need no rotation into it."""
+        return bool(np.all(self.rotation == np.eye(3)))
 
 
 @dataclass(frozen=True)
@@ -202,10 +209,17 @@ def _local_frame(group: GeomGroup, origin_m, dtype):
     """Origin in each geom's frame (..., G, 3) (sphere: relative to the centre, world axes)."""
     position = jnp.asarray(group.position_m, dtype)
     offset = origin_m[..., None, :] - position  # (..., G, 3)
-    if group.geom_type == SPHERE:
+    if group.geom_type == SPHERE or group.axis_aligned:
         return offset
-    rotation = jnp.asarray(group.rotation, dtype)  # (G, 3, 3)
-    return jnp.einsum("...gj,gji->...gi", offset, rotation)  # R^T (p - c)
+    return _into_frames(offset, jnp.asarray(group.rotation, dtype))  # R^T (p - c)
+
+
+def _into_frames(vectors, rotation):
+    """R^T x (..., 3) of world vectors x (..., 3) for rotations R (..., 3, 3) (geom -> world),
+    broadcast. Written out component by component: XLA makes an einsum over axes of 3 a
+    dot_general per pair, several times slower than the fused products."""
+    return jnp.stack([sum(vectors[..., j] * rotation[..., j, i] for j in range(3))
+                      for i in range(3)], axis=-1)
 
 
 def _select(values, indices):
@@ -230,11 +244,12 @@ def _cast_group(group: GeomGroup, origin_m, directions, reach_m):
         culled = jnp.maximum(in_range - group.num_candidates, 0)
     else:
         culled = jnp.zeros_like(in_range)
-    if group.geom_type == SPHERE:
+    if group.geom_type == SPHERE or group.axis_aligned:
         vec = jnp.broadcast_to(directions[..., :, None, :], directions.shape[:-1] +
                                point.shape[-2:])  # (..., R, K, 3)
     else:
-        vec = jnp.einsum("...rj,...kji->...rki", directions, rotation)  # R^T v, (..., R, K, 3)
+        vec = _into_frames(directions[..., :, None, :],
+                           rotation[..., None, :, :, :])  # R^T v, (..., R, K, 3)
     hit = _RAY_FUNCTIONS[group.geom_type](point[..., None, :, :], vec, size[..., None, :, :],
                                           jnp)  # (..., R, K)
     return jnp.min(hit, axis=-1), in_range, culled

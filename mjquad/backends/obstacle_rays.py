@@ -20,8 +20,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjquad.backends.ray_geometry import BOUND_MARGIN_M, MIN_VALUE, ray_plane
-from mjquad.backends.trunk_rays import _roots
+from mjquad.backends.ray_geometry import (
+    BOUND_MARGIN_M,
+    MIN_VALUE,
+    ray_plane,
+    slab_hit,
+    sphere_roots,
+)
 from mjquad.task.mixed_obstacles import ObstacleSet, box_distances, capsule_distances
 
 # Capsules and boxes of the current track the JAX rays test per step. The most within the 10 m
@@ -107,13 +112,13 @@ def _capsule_hits(o, v, start, end, radius, xp):
     along_v = sum(d * u for d, u in zip(v, unit))
     across_o = [d - along_o * u for d, u in zip(offset, unit)]
     across_v = [d - along_v * u for d, u in zip(v, unit)]
-    side0, side1 = _roots(across_o, across_v, radius, xp)
+    side0, side1 = sphere_roots(across_o, across_v, radius, xp)
     side = xp.where(side0 >= 0, side0, xp.where(side1 >= 0, side1, xp.inf))
     side_along = along_o + side * along_v
     best = xp.where((side_along >= 0.0) & (side_along <= length), side, xp.inf)
     for at_end in (False, True):
         cap = [d - u * length for d, u in zip(offset, unit)] if at_end else offset
-        for root in _roots(cap, v, radius, xp):
+        for root in sphere_roots(cap, v, radius, xp):
             along = along_o + root * along_v
             outer = along >= length if at_end else along <= 0.0
             best = xp.where((root >= 0) & outer & (root < best), root, best)
@@ -128,17 +133,4 @@ def _box_hits(o, v, centre, half, cos_sin, xp):
     dx, dy, dz = (o[k] - centre[..., k] for k in range(3))
     point = [cos * dx + sin * dy, -sin * dx + cos * dy, dz]
     vec = [cos * v[0] + sin * v[1], -sin * v[0] + cos * v[1], v[2]]
-    enter, leave = -xp.inf, xp.inf
-    for k in range(3):
-        size = half[..., k]
-        parallel = xp.abs(vec[k]) <= MIN_VALUE
-        inverse = 1.0 / xp.where(parallel, 1.0, vec[k])
-        t_low = (-size - point[k]) * inverse
-        t_high = (size - point[k]) * inverse
-        between = xp.abs(point[k]) <= size
-        enter = xp.maximum(enter, xp.where(parallel, xp.where(between, -xp.inf, xp.inf),
-                                           xp.minimum(t_low, t_high)))
-        leave = xp.minimum(leave, xp.where(parallel, xp.where(between, xp.inf, -xp.inf),
-                                           xp.maximum(t_low, t_high)))
-    hit = (enter <= leave) & (leave >= 0)
-    return xp.where(hit, xp.where(enter >= 0, enter, leave), xp.inf)
+    return slab_hit(point, vec, [half[..., k] for k in range(3)], xp)

@@ -20,24 +20,31 @@ BOUND_MARGIN_M = 1e-3
 # Each takes the ray origin `point` (..., 3) and direction `vec` (..., 3) in the geom's frame
 # (sphere: origin relative to the centre, any orientation) and the geom size (..., 3) (m), and
 # returns the ray parameter t (...,) of the first hit with t >= 0 (m for unit vec), inf: no hit.
+# They work component by component: sums over a trailing axis of 3 and (..., 3) temporaries
+# cost XLA several times the arithmetic (a reduction per ray-geom pair instead of fused
+# element-wise work), on the CPU and in the GPU's memory traffic alike.
 
 def _dot(a, b, xp):
     return xp.sum(a * b, axis=-1)
 
 
-def _sphere_roots(offset, vec, radius, xp):
+def _split(a):
+    """The components [a[..., 0], a[..., 1], ...] of a (..., C) array."""
+    return [a[..., k] for k in range(a.shape[-1])]
+
+
+def sphere_roots(offset, vec, radius, xp=np):
     """Both roots (t0 <= t1, each (...,)) of |offset + t vec| = radius, inf where MuJoCo's
-    determinant b^2 - ac is below MIN_VALUE (miss or tangent). offset (..., 3): ray origin minus
-    sphere centre; radius (...,).
+    determinant b^2 - ac is below MIN_VALUE (miss or tangent). offset and vec: lists of 2 or 3
+    components (...,) (offset: ray origin minus sphere centre); radius (...,).
 
     Solved about the closest approach t_c = -b/a: the squared half chord radius^2 - |q|^2 with
     q = offset + t_c vec has no cancellation of the large terms b^2 and ac.
     """
-    a = _dot(vec, vec, xp)
+    a = sum(v * v for v in vec)
     a_safe = xp.where(a > 0, a, 1.0)  # a = 0 (no direction): det = 0 below, a miss
-    t_closest = -_dot(vec, offset, xp) / a_safe
-    closest = offset + t_closest[..., None] * vec
-    half_chord_sq = radius * radius - _dot(closest, closest, xp)  # (...,) m^2
+    t_closest = -sum(o * v for o, v in zip(offset, vec)) / a_safe
+    half_chord_sq = radius * radius - sum((o + t_closest * v) ** 2 for o, v in zip(offset, vec))
     valid = a * half_chord_sq >= MIN_VALUE  # MuJoCo: det = b^2 - ac = a (r^2 - |q|^2)
     half_chord_t = xp.sqrt(xp.maximum(half_chord_sq, 0.0) / a_safe)
     t0 = xp.where(valid, t_closest - half_chord_t, xp.inf)
@@ -45,51 +52,56 @@ def _sphere_roots(offset, vec, radius, xp):
     return t0, t1
 
 
-def _first_nonnegative(t0, t1, xp):
+def first_nonnegative(t0, t1, xp=np):
     """MuJoCo's ray_quad choice: the smaller root if >= 0, else the larger if >= 0, else inf."""
     return xp.where(t0 >= 0, t0, xp.where(t1 >= 0, t1, xp.inf))
 
 
 def ray_sphere(offset, vec, size, xp=np):
     """First hit of a sphere of radius size[..., 0]; offset = ray origin - centre (..., 3)."""
-    t0, t1 = _sphere_roots(offset, vec, size[..., 0], xp)
-    return _first_nonnegative(t0, t1, xp)
+    t0, t1 = sphere_roots(_split(offset), _split(vec), size[..., 0], xp)
+    return first_nonnegative(t0, t1, xp)
 
 
 def ray_capsule(point, vec, size, xp=np):
     """First hit of a capsule along the geom z axis: radius size[..., 0], half length of the
     cylinder size[..., 1] (MuJoCo's ray_capsule: side between the flat ends, outer cap halves)."""
     radius, half_length = size[..., 0], size[..., 1]
-    flat = xp.asarray([1.0, 1.0, 0.0], dtype=point.dtype)
-    side0, side1 = _sphere_roots(point * flat, vec * flat, radius, xp)
-    side = _first_nonnegative(side0, side1, xp)
-    side_ok = xp.abs(point[..., 2] + side * vec[..., 2]) <= half_length
-    best = xp.where(side_ok, side, xp.inf)
-    axis = xp.asarray([0.0, 0.0, 1.0], dtype=point.dtype)
+    (px, py, pz), (vx, vy, vz) = _split(point), _split(vec)
+    side0, side1 = sphere_roots([px, py], [vx, vy], radius, xp)
+    side = first_nonnegative(side0, side1, xp)
+    best = xp.where(xp.abs(pz + side * vz) <= half_length, side, xp.inf)
     for sign in (1.0, -1.0):  # top cap (z >= half_length), bottom cap (z <= -half_length)
-        cap_offset = point - sign * half_length[..., None] * axis
-        for root in _sphere_roots(cap_offset, vec, radius, xp):
-            z = point[..., 2] + root * vec[..., 2]
-            outer = sign * z >= half_length
+        for root in sphere_roots([px, py, pz - sign * half_length], [vx, vy, vz], radius, xp):
+            outer = sign * (pz + root * vz) >= half_length
             best = xp.where((root >= 0) & outer & (root < best), root, best)
     return best
 
 
 def ray_box(point, vec, size, xp=np):
-    """First hit of a box with half sizes size (..., 3), by the slab method in the box frame.
+    """First hit of a box with half sizes size (..., 3), by the slab method in the box frame
+    (slab_hit)."""
+    return slab_hit(_split(point), _split(vec), _split(size), xp)
+
+
+def slab_hit(point, vec, half, xp=np):
+    """First hit of a box by the slab method, from the components (lists of 3 (...,)) of the
+    ray origin and direction in the box frame and of its half sizes.
 
     An axis whose direction component is within MIN_VALUE of 0 has no faces to hit (as in
     MuJoCo's ray_box): its slab is all of t when the origin lies between its faces, else empty.
     From inside the box the hit is where the ray leaves it."""
-    parallel = xp.abs(vec) <= MIN_VALUE  # (..., 3)
-    inverse = 1.0 / xp.where(parallel, 1.0, vec)
-    t_low = (-size - point) * inverse
-    t_high = (size - point) * inverse
-    between = xp.abs(point) <= size
-    t_enter = xp.where(parallel, xp.where(between, -xp.inf, xp.inf), xp.minimum(t_low, t_high))
-    t_leave = xp.where(parallel, xp.where(between, xp.inf, -xp.inf), xp.maximum(t_low, t_high))
-    enter = xp.max(t_enter, axis=-1)
-    leave = xp.min(t_leave, axis=-1)
+    enter, leave = -xp.inf, xp.inf
+    for p, v, size in zip(point, vec, half):
+        parallel = xp.abs(v) <= MIN_VALUE
+        inverse = 1.0 / xp.where(parallel, 1.0, v)
+        t_low = (-size - p) * inverse
+        t_high = (size - p) * inverse
+        between = xp.abs(p) <= size
+        enter = xp.maximum(enter, xp.where(parallel, xp.where(between, -xp.inf, xp.inf),
+                                           xp.minimum(t_low, t_high)))
+        leave = xp.minimum(leave, xp.where(parallel, xp.where(between, xp.inf, -xp.inf),
+                                           xp.maximum(t_low, t_high)))
     hit = (enter <= leave) & (leave >= 0)
     return xp.where(hit, xp.where(enter >= 0, enter, leave), xp.inf)
 
@@ -97,9 +109,10 @@ def ray_box(point, vec, size, xp=np):
 def ray_plane(point, vec, size, xp=np):
     """Hit of a plane z = 0 from its front (+z) side, within the rendered rectangle
     |x| <= size[..., 0], |y| <= size[..., 1] (a size <= 0: unbounded along that axis)."""
-    toward_front = vec[..., 2] <= -MIN_VALUE
-    t = -point[..., 2] / xp.where(toward_front, vec[..., 2], -1.0)
-    crossing = point[..., :2] + t[..., None] * vec[..., :2]
-    half = size[..., :2]
-    inside = xp.all((half <= 0) | (xp.abs(crossing) <= half), axis=-1)
-    return xp.where(toward_front & (t >= 0) & inside, t, xp.inf)
+    (px, py, pz), (vx, vy, vz) = _split(point), _split(vec)
+    toward_front = vz <= -MIN_VALUE
+    t = -pz / xp.where(toward_front, vz, -1.0)
+    inside = toward_front & (t >= 0)
+    for p, v, half in ((px, vx, size[..., 0]), (py, vy, size[..., 1])):
+        inside = inside & ((half <= 0) | (xp.abs(p + t * v) <= half))
+    return xp.where(inside, t, xp.inf)

@@ -3,9 +3,9 @@
 Used by both backends for MjQuad-ForestRandom-v0, whose obstacles change with the track and so
 cannot be a static scene of the MuJoCo model. The intersections are MuJoCo's (engine_ray.c
 semantics, as in mjquad.backends.mjx_rays): each trunk is a capsule whose axis runs from z = 0 to
-the trunk height, the ground an unbounded plane z = 0 hit from above. The capsule test is written
-out component by component for vertical axes (no (..., 3) temporaries), which on the CPU is
-several times faster than the general ray_capsule. A ray whose nearest hit lies beyond
+the trunk height, the ground an unbounded plane z = 0 hit from above. The capsule test is
+ray_geometry's, component by component, for vertical axes that start on the ground (no rotation,
+no bottom cap). A ray whose nearest hit lies beyond
 max_range_m, or that hits nothing, reads -1, as on the static casters.
 
 Culling (JAX): with num_candidates < M only the num_candidates trunks nearest to the ray origin
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjquad.backends.ray_geometry import BOUND_MARGIN_M, MIN_VALUE, ray_plane
+from mjquad.backends.ray_geometry import BOUND_MARGIN_M, ray_plane, sphere_roots
 from mjquad.task.obstacles import TrunkSet
 
 
@@ -60,32 +60,17 @@ def cast_trunk_rays(trunks: TrunkSet, track_id, origin_m, directions, max_range_
     return xp.where(best <= max_range_m, best, -1.0), in_range, culled
 
 
-def _roots(offset, vec, radius, xp):
-    """Both roots of |offset + t vec| = radius for offset and vec given as lists of components
-    (2 or 3), inf where they miss: MuJoCo's determinant test, solved about the closest approach
-    (no b^2 - ac cancellation) as mjx_rays._sphere_roots does."""
-    vec_sq = sum(v * v for v in vec)
-    a_safe = xp.where(vec_sq > 0, vec_sq, 1.0)
-    t_closest = -sum(o * v for o, v in zip(offset, vec)) / a_safe
-    closest_sq = sum((o + t_closest * v) ** 2 for o, v in zip(offset, vec))
-    half_chord_sq = radius * radius - closest_sq
-    valid = vec_sq * half_chord_sq >= MIN_VALUE
-    half_chord_t = xp.sqrt(xp.maximum(half_chord_sq, 0.0) / a_safe)
-    return (xp.where(valid, t_closest - half_chord_t, xp.inf),
-            xp.where(valid, t_closest + half_chord_t, xp.inf))
-
-
 def _trunk_hits(qx, qy, oz, vx, vy, vz, radius, height_m, xp):
     """First hit (inf: none) of rays with vertical capsules whose axis runs from z = 0 to
     height_m, component by component (arrays broadcast to (N, R, K)): MuJoCo's ray_capsule
     (the side between the axis ends, then the outer half of the top cap sphere). The bottom cap
     lies below the ground, which every ray from above the ground hits first, so it is left out.
     q: ray origin minus the trunk's axis point (x, y); oz: origin height; v: ray direction."""
-    side0, side1 = _roots([qx, qy], [vx, vy], radius, xp)
+    side0, side1 = sphere_roots([qx, qy], [vx, vy], radius, xp)
     side = xp.where(side0 >= 0, side0, xp.where(side1 >= 0, side1, xp.inf))
     side_z = oz + side * vz
     best = xp.where((side_z >= 0.0) & (side_z <= height_m), side, xp.inf)
-    for root in _roots([qx, qy, oz - height_m], [vx, vy, vz], radius, xp):  # the top cap
+    for root in sphere_roots([qx, qy, oz - height_m], [vx, vy, vz], radius, xp):  # the top cap
         outer = oz + root * vz >= height_m
         best = xp.where((root >= 0) & outer & (root < best), root, best)
     return best
