@@ -23,6 +23,7 @@ import numpy as np
 from mjquad.backends.ray_geometry import (
     BOUND_MARGIN_M,
     MIN_VALUE,
+    first_nonnegative,
     ray_plane,
     slab_hit,
     sphere_roots,
@@ -113,7 +114,7 @@ def _capsule_hits(o, v, start, end, radius, xp):
     across_o = [d - along_o * u for d, u in zip(offset, unit)]
     across_v = [d - along_v * u for d, u in zip(v, unit)]
     side0, side1 = sphere_roots(across_o, across_v, radius, xp)
-    side = xp.where(side0 >= 0, side0, xp.where(side1 >= 0, side1, xp.inf))
+    side = first_nonnegative(side0, side1, xp)
     side_along = along_o + side * along_v
     best = xp.where((side_along >= 0.0) & (side_along <= length), side, xp.inf)
     for at_end in (False, True):

@@ -21,8 +21,8 @@ BOUND_MARGIN_M = 1e-3
 # (sphere: origin relative to the centre, any orientation) and the geom size (..., 3) (m), and
 # returns the ray parameter t (...,) of the first hit with t >= 0 (m for unit vec), inf: no hit.
 # They work component by component: sums over a trailing axis of 3 and (..., 3) temporaries
-# cost XLA several times the arithmetic (a reduction per ray-geom pair instead of fused
-# element-wise work), on the CPU and in the GPU's memory traffic alike.
+# made XLA emit a small reduction per ray-geom pair instead of fused element-wise work, and the
+# casts of mjquad.backends.mjx_rays 6-8x slower on JAX's CPU backend (not measured on a GPU).
 
 def _dot(a, b, xp):
     return xp.sum(a * b, axis=-1)

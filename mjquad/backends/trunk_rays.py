@@ -19,7 +19,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjquad.backends.ray_geometry import BOUND_MARGIN_M, ray_plane, sphere_roots
+from mjquad.backends.ray_geometry import (
+    BOUND_MARGIN_M,
+    first_nonnegative,
+    ray_plane,
+    sphere_roots,
+)
 from mjquad.task.obstacles import TrunkSet
 
 
@@ -67,7 +72,7 @@ def _trunk_hits(qx, qy, oz, vx, vy, vz, radius, height_m, xp):
     lies below the ground, which every ray from above the ground hits first, so it is left out.
     q: ray origin minus the trunk's axis point (x, y); oz: origin height; v: ray direction."""
     side0, side1 = sphere_roots([qx, qy], [vx, vy], radius, xp)
-    side = xp.where(side0 >= 0, side0, xp.where(side1 >= 0, side1, xp.inf))
+    side = first_nonnegative(side0, side1, xp)
     side_z = oz + side * vz
     best = xp.where((side_z >= 0.0) & (side_z <= height_m), side, xp.inf)
     for root in sphere_roots([qx, qy, oz - height_m], [vx, vy, vz], radius, xp):  # the top cap
