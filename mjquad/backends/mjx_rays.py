@@ -123,10 +123,10 @@ class GeomGroup:
         return self.num_candidates < len(self.geom_ids)
 
     @property
-    def axis_aligned(self) -> bool:
-        """Every geom's frame is the world's (the forest's trunks, the office's walls): the rays
-        need no rotation into it."""
-        return bool(np.all(self.rotation == np.eye(3)))
+    def rotates_rays(self) -> bool:
+        """Whether rays must be turned into the geoms' frames: not for spheres, nor for geoms
+        whose frame is the world's (the forest's trunks, the office's walls)."""
+        return self.geom_type != SPHERE and not np.all(self.rotation == np.eye(3))
 
 
 @dataclass(frozen=True)
@@ -209,7 +209,7 @@ def _local_frame(group: GeomGroup, origin_m, dtype):
     """Origin in each geom's frame (..., G, 3) (sphere: relative to the centre, world axes)."""
     position = jnp.asarray(group.position_m, dtype)
     offset = origin_m[..., None, :] - position  # (..., G, 3)
-    if group.geom_type == SPHERE or group.axis_aligned:
+    if not group.rotates_rays:
         return offset
     return _into_frames(offset, jnp.asarray(group.rotation, dtype))  # R^T (p - c)
 
@@ -240,16 +240,14 @@ def _cast_group(group: GeomGroup, origin_m, directions, reach_m):
         _, nearest = jax.lax.top_k(-distance, group.num_candidates)  # (..., K)
         point = jnp.take_along_axis(point, nearest[..., None], axis=-2)  # (..., K, 3)
         size = _select(size, nearest)  # (..., K, 3)
-        rotation = _select(rotation, nearest)  # (..., K, 3, 3)
+        if group.rotates_rays:
+            rotation = _select(rotation, nearest)  # (..., K, 3, 3)
         culled = jnp.maximum(in_range - group.num_candidates, 0)
     else:
         culled = jnp.zeros_like(in_range)
-    if group.geom_type == SPHERE or group.axis_aligned:
-        vec = jnp.broadcast_to(directions[..., :, None, :], directions.shape[:-1] +
-                               point.shape[-2:])  # (..., R, K, 3)
-    else:
-        vec = _into_frames(directions[..., :, None, :],
-                           rotation[..., None, :, :, :])  # R^T v, (..., R, K, 3)
+    vec = directions[..., :, None, :]  # (..., R, 1, 3): the ray functions broadcast it over K
+    if group.rotates_rays:
+        vec = _into_frames(vec, rotation[..., None, :, :, :])  # R^T v, (..., R, K, 3)
     hit = _RAY_FUNCTIONS[group.geom_type](point[..., None, :, :], vec, size[..., None, :, :],
                                           jnp)  # (..., R, K)
     return jnp.min(hit, axis=-1), in_range, culled

@@ -4,8 +4,8 @@ Used by both backends for MjQuad-ForestRandom-v0, whose obstacles change with th
 cannot be a static scene of the MuJoCo model. The intersections are MuJoCo's (engine_ray.c
 semantics, as in mjquad.backends.mjx_rays): each trunk is a capsule whose axis runs from z = 0 to
 the trunk height, the ground an unbounded plane z = 0 hit from above. The capsule test is
-ray_geometry's, component by component, for vertical axes that start on the ground (no rotation,
-no bottom cap). A ray whose nearest hit lies beyond
+written for vertical axes that start on the ground (no rotation, no bottom cap), component by
+component with ray_geometry's sphere_roots. A ray whose nearest hit lies beyond
 max_range_m, or that hits nothing, reads -1, as on the static casters.
 
 Culling (JAX): with num_candidates < M only the num_candidates trunks nearest to the ray origin
