@@ -1,6 +1,11 @@
 """Independent runs in one program (PPOConfig.num_runs): each run is exactly a lone run on its env
 variant, and on MJX each run's environments fly their own track."""
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import jax
 import numpy as np
 import pytest
@@ -116,3 +121,30 @@ def test_mjx_reset_variant_pins_the_track():
     np.testing.assert_array_equal(np.asarray(states.info["track_mask"])[0], [False, False, True])
     default = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 64))
     assert len(np.unique(np.asarray(default.info["track_id"]))) > 1  # unpinned resets sample the tracks
+
+
+POPULATION_INIT_SCRIPT = """
+import jax
+import numpy as np
+from mjquad_train.jax_ppo import PPOConfig, make_train
+from test_train_population import MirroredPointReach  # python -c runs in tests/
+
+train = make_train(PPOConfig(num_runs=2, num_envs=4, num_steps=4, num_minibatches=1), MirroredPointReach())
+weights = train.shard0(train.init(jax.random.PRNGKey(0)))["params"]["value"]["layers"][1]["weight"]
+print("shape", *weights.shape)
+print("identity_error", float(np.abs(weights[0].T @ weights[0] - 2.0 * np.eye(weights.shape[-1])).max()))
+"""
+
+
+def test_two_runs_of_the_default_networks_initialise_on_the_cpu():
+    # XLA's CPU runtime deadlocked on the vmapped orthogonal init of two runs of the default
+    # networks (several batched QR decompositions in one program): the run never started. The
+    # subprocess and its timeout turn a relapse into a failure instead of a hung test run.
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    result = subprocess.run([sys.executable, "-c", POPULATION_INIT_SCRIPT], env=env, capture_output=True, text=True,
+                            timeout=120, cwd=Path(__file__).parent)
+    assert result.returncode == 0, result.stderr[-3000:]
+    values = dict(line.split(maxsplit=1) for line in result.stdout.splitlines())
+    assert values["shape"] == "2 512 512"  # (runs, the value network's second 512 x 512 layer)
+    # Orthogonal init with gain sqrt(2): W^T W = 2 I.
+    assert float(values["identity_error"]) < 1e-4

@@ -230,6 +230,7 @@ class JaxPPO:
                 )
             self.mesh = Mesh(np.array(devices), (AXIS,))
         self._init = self._parallel(self._over_runs(self._init_shard))
+        self._init_params = jax.jit(self._params_of_runs)
         self._chunks = {}
 
     # ----- running a per-shard function on all shards (and all runs) -----
@@ -262,14 +263,25 @@ class JaxPPO:
             return obs
         return normalize_obs(obs, stats.mean, stats.var, self.config.obs_epsilon, self.config.obs_clip, jnp)
 
-    def _init_shard(self, rng, variant):
-        shard = jax.lax.axis_index(AXIS)
-        params_key, _ = jax.random.split(rng)  # the same on every shard
-        env_key = jax.random.fold_in(rng, shard + 1)
+    def _params_of_runs(self, rng):
+        """The initial network parameters of each run, from its key (the same on every shard).
+
+        Built one run after another (lax.map) and outside the shard vmap, not vmapped: XLA's CPU
+        runtime deadlocks on a program with several batched QR decompositions (the orthogonal
+        init), e.g. two runs of the default networks. On the GPU it makes no difference."""
         cfg = self.config
-        params = networks.init_actor_critic(
-            params_key, self.obs_size, self.action_size, cfg.policy_hidden, cfg.value_hidden, cfg.init_log_std
-        )
+
+        def one_run(run_rng):
+            params_key, _ = jax.random.split(run_rng)
+            return networks.init_actor_critic(
+                params_key, self.obs_size, self.action_size, cfg.policy_hidden, cfg.value_hidden, cfg.init_log_std
+            )
+
+        return one_run(rng) if self.num_runs == 1 else jax.lax.map(one_run, rng)
+
+    def _init_shard(self, rng, variant, params):
+        shard = jax.lax.axis_index(AXIS)
+        env_key = jax.random.fold_in(rng, shard + 1)
         env_key, reset_key = jax.random.split(env_key)
         reset_keys = jax.random.split(reset_key, self.envs_per_shard)
         if self.num_runs == 1:
@@ -490,7 +502,8 @@ class JaxPPO:
         elif self.num_runs > 1:
             rng = jax.vmap(lambda run: jax.random.fold_in(rng, run))(runs)  # (R, 2)
         variants = runs[0] if self.num_runs == 1 else runs
-        state = self._init(self._broadcast(rng), self._broadcast(variants))
+        params = self._init_params(rng)
+        state = self._init(self._broadcast(rng), self._broadcast(variants), self._broadcast(params))
         if restored is None:
             return state
         carried = {name: restored[name] for name in ("params", "opt_state", "obs_stats")}
