@@ -268,7 +268,8 @@ class JaxPPO:
 
         Built one run after another (lax.map) and outside the shard vmap, not vmapped: XLA's CPU
         runtime deadlocks on a program with several batched QR decompositions (the orthogonal
-        init), e.g. two runs of the default networks. On the GPU it makes no difference."""
+        init), e.g. two runs of the default networks. (On the GPU, populations trained before
+        this was done; the keys and so the numbers are the same either way.)"""
         cfg = self.config
 
         def one_run(run_rng):
