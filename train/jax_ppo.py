@@ -503,11 +503,14 @@ class JaxPPO:
         elif self.num_runs > 1:
             rng = jax.vmap(lambda run: jax.random.fold_in(rng, run))(runs)  # (R, 2)
         variants = runs[0] if self.num_runs == 1 else runs
-        params = self._init_params(rng)
+        if restored is None:
+            params = self._init_params(rng)
+        else:  # the restored networks, not fresh ones that would be replaced
+            params = jax.tree.map(jnp.asarray, restored["params"])
         state = self._init(self._broadcast(rng), self._broadcast(variants), self._broadcast(params))
         if restored is None:
             return state
-        carried = {name: restored[name] for name in ("params", "opt_state", "obs_stats")}
+        carried = {name: restored[name] for name in ("opt_state", "obs_stats")}
         carried["update_step"] = jnp.asarray(restored["update_step"], jnp.int32)
         return state._replace(**self._broadcast(carried))
 

@@ -47,7 +47,6 @@ import numpy as np
 from mjquad.backends.ray_geometry import (  # noqa: F401  (re-exported for callers)
     BOUND_MARGIN_M,
     MIN_VALUE,
-    _dot,
     ray_box,
     ray_capsule,
     ray_plane,
@@ -101,7 +100,7 @@ def distance_to_geom(geom_type: int, point, size, xp=np):
     if geom_type == PLANE:
         half = xp.where(size[..., :2] > 0, size[..., :2], xp.inf)
         outside = xp.maximum(xp.abs(point[..., :2]) - half, 0.0)
-        return xp.sqrt(_dot(outside, outside, xp) + point[..., 2] ** 2)
+        return xp.sqrt(xp.sum(outside * outside, axis=-1) + point[..., 2] ** 2)
     raise UnsupportedGeomError(f"no distance for geom type {geom_type}")
 
 

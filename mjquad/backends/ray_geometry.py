@@ -22,11 +22,7 @@ BOUND_MARGIN_M = 1e-3
 # returns the ray parameter t (...,) of the first hit with t >= 0 (m for unit vec), inf: no hit.
 # They work component by component: sums over a trailing axis of 3 and (..., 3) temporaries
 # made XLA emit a small reduction per ray-geom pair instead of fused element-wise work, and the
-# casts of mjquad.backends.mjx_rays 6-8x slower on JAX's CPU backend (not measured on a GPU).
-
-def _dot(a, b, xp):
-    return xp.sum(a * b, axis=-1)
-
+# depth part of an MJX step 6-8x slower on JAX's CPU backend (README; not measured on a GPU).
 
 def _split(a):
     """The components [a[..., 0], a[..., 1], ...] of a (..., C) array."""
