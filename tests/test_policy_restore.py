@@ -98,7 +98,7 @@ def test_the_restored_platform_is_the_one_flown():
     assert flown.log.collision_radius_m == 0.3
 
 
-@pytest.mark.parametrize("name", ["forest_0", "forest_random", "office_0.no_depth"])
+@pytest.mark.parametrize("name", ["forest_0.v0_jax", "forest_random", "office_0.no_depth"])
 def test_format_1_files_read_as_they_flew(name, tmp_path):
     path = policies_dir() / f"{name}.npz"
     policy = Policy.load(path)
@@ -129,5 +129,5 @@ def test_format_1_files_read_as_they_flew(name, tmp_path):
 
 
 def test_shipped_curriculum_stage():
-    # forest_0 was exported at 67 % of its run: the stage of v_max 10 m/s (0.625 .. 0.75).
-    assert trained_speed_limit(load_pilot(str(policies_dir() / "forest_0.npz"))) == 10.0
+    # The earlier forest_0 policy was exported at 67 % of its run: the stage of v_max 10 m/s (0.625 .. 0.75).
+    assert trained_speed_limit(load_pilot(str(policies_dir() / "forest_0.v0_jax.npz"))) == 10.0
