@@ -91,3 +91,27 @@ def test_default_env_is_the_forest_and_unknown_tracks_fail_before_training(capsy
     assert error.startswith("mjquad train: track 'my_track': unknown track; available "
                             "tracks: forest_0, forest_1,")
     assert "(searched " in error
+
+
+def test_sb3_snapshots_record_their_tracks_so_evaluation_warns_on_another(tmp_path):
+    """A snapshot (--export-every) carries the run's --tracks like the final policy, so that
+    flying it on another track warns (it did not: only policy.npz recorded them)."""
+    import warnings
+
+    from mjquad.evaluation.evaluate import OtherTrackWarning, warn_if_trained_elsewhere
+    from mjquad.evaluation.pilots import load_pilot
+    from mjquad_train.cli import main
+
+    status = main(["--trainer", "sb3", "--env", "MjQuad-Forest-v1", "--tracks", "forest_1", "--set", "n_envs=2",
+                   "--set", "n_steps=8", "--set", "batch_size=8", "--set", "n_epochs=1", "--set", "policy_hidden=[8]",
+                   "--set", "value_hidden=[8]", "--total-steps", "32", "--export-every", "16", "--eval-every", "0",
+                   "--no-tensorboard", "--no-progress", "--runs-dir", str(tmp_path)])
+    assert status == 0
+    (run_dir,) = tmp_path.iterdir()
+    pilot = load_pilot(str(run_dir / "policies" / "step_16.npz"))
+    assert pilot.policy.metadata["tracks"] == ["forest_1"] and pilot.policy.metadata["env_steps"] == 16
+    with pytest.warns(OtherTrackWarning, match="trained on another track than forest_2"):
+        warn_if_trained_elsewhere(pilot, "forest_2")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warn_if_trained_elsewhere(pilot, "forest_1")

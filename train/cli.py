@@ -466,7 +466,8 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
             clock["checkpoint_steps"] = env_steps
         exported_config = at_progress(env_config, float(training_progress(env_steps, final_steps)))
         if is_writer and snapshots.due(env_steps):
-            snapshot_metadata = {"env_id": args.env, "env_steps": env_steps, "command": " ".join(sys.argv)}
+            snapshot_metadata = {"env_id": args.env, **_trained_tracks(args), "env_steps": env_steps,
+                                 "command": " ".join(sys.argv)}
             if population:
                 for run, name in enumerate(variant_names):
                     snapshots.save(env_steps, trainer.export_policy(
@@ -557,7 +558,7 @@ def _run_sb3(args, config, run_dir: Path, stop) -> int:
         evaluator.maybe_evaluate(env_steps, lambda: export_sb3_policy(model, exported_config, platform_params))
         if snapshots.due(env_steps):
             snapshots.save(env_steps, export_sb3_policy(model, exported_config, platform_params, metadata={
-                "env_id": args.env, "env_steps": env_steps, "command": " ".join(sys.argv)}))
+                "env_id": args.env, **_trained_tracks(args), "env_steps": env_steps, "command": " ".join(sys.argv)}))
 
     started = time.perf_counter()
     train_sb3(model, config, on_update, lambda m: checkpoints.save(m, config), args.checkpoint_every, stop)
