@@ -312,10 +312,12 @@ def _check_env(args) -> None:
             args.env_kwargs[key] = _yaml_number(value)
 
 
-def _trained_tracks(args) -> dict:
-    """{"tracks": [names]} of --tracks for a policy's metadata (evaluation warns on another track)."""
+def _policy_metadata(args, **fields) -> dict:
+    """What every exported policy of the run records, snapshots and the final one alike: the env,
+    the --tracks names (evaluation warns on another track), the command, plus `fields`."""
     tracks = args.env_kwargs.get("tracks")
-    return {"tracks": [Path(str(name)).stem for name in tracks]} if tracks else {}
+    names = {"tracks": [Path(str(name)).stem for name in tracks]} if tracks else {}
+    return {"env_id": args.env, **names, **fields, "command": " ".join(sys.argv)}
 
 
 def _evaluator(args, run_dir: Path, logger, final_steps: int, start_steps: int, enabled: bool = True):
@@ -466,8 +468,7 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
             clock["checkpoint_steps"] = env_steps
         exported_config = at_progress(env_config, float(training_progress(env_steps, final_steps)))
         if is_writer and snapshots.due(env_steps):
-            snapshot_metadata = {"env_id": args.env, **_trained_tracks(args), "env_steps": env_steps,
-                                 "command": " ".join(sys.argv)}
+            snapshot_metadata = _policy_metadata(args, env_steps=env_steps)
             if population:
                 for run, name in enumerate(variant_names):
                     snapshots.save(env_steps, trainer.export_policy(
@@ -499,8 +500,8 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
     save_checkpoint(state)
     if is_writer:
         env_config = at_progress(env_config, float(training_progress(trainer.env_steps(state), final_steps)))
-        metadata = {"env_id": args.env, **_trained_tracks(args), "env_steps": trainer.env_steps(state), "wall_s": wall_s,
-                    "device": str(jax.devices()[0].device_kind), "command": " ".join(sys.argv)}
+        metadata = _policy_metadata(args, env_steps=trainer.env_steps(state), wall_s=wall_s,
+                                    device=str(jax.devices()[0].device_kind))
         if population:
             (run_dir / "policies").mkdir(exist_ok=True)
             for run, name in enumerate(variant_names):
@@ -557,8 +558,8 @@ def _run_sb3(args, config, run_dir: Path, stop) -> int:
         exported_config = at_progress(env_config, progress)
         evaluator.maybe_evaluate(env_steps, lambda: export_sb3_policy(model, exported_config, platform_params))
         if snapshots.due(env_steps):
-            snapshots.save(env_steps, export_sb3_policy(model, exported_config, platform_params, metadata={
-                "env_id": args.env, **_trained_tracks(args), "env_steps": env_steps, "command": " ".join(sys.argv)}))
+            snapshots.save(env_steps, export_sb3_policy(model, exported_config, platform_params,
+                                                        metadata=_policy_metadata(args, env_steps=env_steps)))
 
     started = time.perf_counter()
     train_sb3(model, config, on_update, lambda m: checkpoints.save(m, config), args.checkpoint_every, stop)
@@ -566,8 +567,7 @@ def _run_sb3(args, config, run_dir: Path, stop) -> int:
     checkpoints.save(model, config)
     if stop():
         return _stopped(stop, run_dir, model.num_timesteps, logger, bar)
-    metadata = {"env_id": args.env, **_trained_tracks(args), "wall_s": wall_s, "device": config.device,
-                "command": " ".join(sys.argv)}
+    metadata = _policy_metadata(args, wall_s=wall_s, device=config.device)
     exported_config = at_progress(env_config, float(training_progress(model.num_timesteps, config.total_timesteps)))
     policy = export_sb3_policy(model, exported_config, platform_params, metadata=metadata)
     policy.save(run_dir / "policy.npz")
