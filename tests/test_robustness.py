@@ -2,13 +2,16 @@
 row per axis and value, and its zero point is exactly a plain `evaluate` of the same runs."""
 
 import csv
+import dataclasses
 import math
 
 import pytest
 
 from mjquad.cli import main
 from mjquad.evaluation import evaluate
-from mjquad.evaluation.robustness import AXES, AXIS_NAMES, axis_values
+from mjquad.evaluation.robustness import (AXES, AXIS_NAMES, axis_values, nominal_overrides,
+                                          robustness_rows)
+from mjquad.policy import Policy
 
 POLICY, TRACK = "policies/forest_0.npz", "forest_0"
 
@@ -47,3 +50,23 @@ def test_bad_axis_and_points_are_one_line_errors(capsys):
         "depth_dropout, depth_period, attitude_noise")
     with pytest.raises(ValueError, match=r"^points must be >= 2 \(0 and the largest value\), got 1$"):
         axis_values(AXES[0], 1)
+
+
+def test_nominal_sweeps_a_randomization_trained_policy_from_the_nominal_task(tmp_path):
+    """A policy whose stored task randomizes wind and latency is flown under them at every point
+    of a plain sweep; with nominal=True its zero point is the nominal task, so it equals the
+    plain evaluate of the same network stored without them."""
+    policy = Policy.load(POLICY)
+    randomized = dataclasses.replace(
+        policy, env_config={**policy.env_config, "wind_force_max_n": 1.5,
+                            "control_latency_max_steps": 4})
+    path = randomized.save(tmp_path / "randomized.npz")
+    mass = [axis for axis in AXES if axis.name == "mass"]
+    own = robustness_rows(str(path), TRACK, runs=1, points=2, axes=mass)
+    nominal = robustness_rows(str(path), TRACK, runs=1, points=2, axes=mass, nominal=True)
+    plain = evaluate(POLICY, TRACK, runs=1).summary
+    assert nominal[0]["mean_speed_mps"] == plain.mean_speed_mps
+    assert nominal[0]["min_clearance_m"] == plain.min_clearance_m
+    assert own[0]["mean_speed_mps"] != plain.mean_speed_mps  # flown in 1.5 N of wind, 40 ms late
+    assert nominal_overrides()["depth_rate_hz"] is None  # depth renewed every control step
+    assert nominal_overrides()["control_latency_max_steps"] == 0

@@ -4,7 +4,7 @@
   mjquad speed [--policy P ...] [--track T] [--runs 10] [--progress CSV --final-steps N
                [--version v0|v1] [--speed-column C]] [--gamma 0.99] [--out DIR]
   mjquad robustness --policy P --track T [--runs 10] [--points 3] [--axes mass,wind,...]
-                    [--seed 0] [--out DIR]
+                    [--seed 0] [--nominal] [--out DIR]
 """
 
 from __future__ import annotations
@@ -111,6 +111,10 @@ def _add_robustness(subparsers) -> None:
     parser.add_argument("--axes", default=",".join(AXIS_NAMES),
                         help=f"comma-separated axes (default all: {','.join(AXIS_NAMES)})")
     parser.add_argument("--seed", type=int, default=0, help="run i is seeded seed + i (default 0)")
+    parser.add_argument("--nominal", action="store_true",
+                        help="sweep each axis from the nominal task (every axis at 0), not from "
+                             "the policy's own: flies a policy trained with randomization in the "
+                             "same conditions as one trained without")
     parser.add_argument("--out", type=Path, help="folder for robustness.csv, robustness.md and "
                                                  "robustness.png")
     parser.set_defaults(func=run_robustness)
@@ -129,7 +133,8 @@ def run_robustness(args) -> int:
     if args.runs < 1:
         raise ValueError(f"--runs = {args.runs}: must be >= 1")
     rows = robustness.robustness_rows(args.policy, args.track, runs=args.runs, seed=args.seed,
-                                      points=args.points, axes=[by_name[n] for n in names])
+                                      points=args.points, axes=[by_name[n] for n in names],
+                                      nominal=args.nominal)
     table = robustness.markdown_table(rows)
     print(f"Robustness of {args.policy} on {args.track} ({args.runs} runs per point, CPU):\n{table}")
     if args.out is not None:

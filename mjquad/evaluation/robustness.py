@@ -5,6 +5,10 @@ Each axis is one TaskConfig field of the sensor models, control latency or rando
 point is an `evaluate` of the same runs and seeds with that field set on top of the pilot's own
 task (a policy's stored one), on the CPU. Where the pilot's task sets none of the axes, the
 zero point is the same task for every axis, so it is flown once.
+
+With `nominal`, every axis's field is first set to 0 (nominal_overrides): a policy trained with
+randomized dynamics and sensor noise is then flown in the same conditions as its twin trained
+without, instead of under its own training randomization on every other axis.
 """
 
 from __future__ import annotations
@@ -73,17 +77,26 @@ def axis_values(axis: Axis, points: int) -> list[float]:
     return [float(v) for v in np.linspace(0.0, axis.max_value, points)]
 
 
+def nominal_overrides() -> dict:
+    """Every axis's TaskConfig field at its zero value (no sensor model, latency or randomized
+    dynamics), whatever the axes swept."""
+    return {axis.field: axis.to_field(0.0) for axis in AXES}
+
+
 def robustness_rows(pilot, track: str, runs: int = 10, seed: int = 0, points: int = 3,
-                    axes=AXES, nthread: int = 0) -> list[dict]:
+                    axes=AXES, nthread: int = 0, nominal: bool = False) -> list[dict]:
     """One row (COLUMNS) per axis and value: success rate, mean speed (m/s, mean over runs) and
-    min clearance (m, min over runs) of `runs` runs of `pilot` on `track` seeded seed + i."""
+    min clearance (m, min over runs) of `runs` runs of `pilot` on `track` seeded seed + i.
+    `nominal`: each axis is swept from the nominal task (nominal_overrides), not from the
+    pilot's own."""
     pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
+    base_overrides = nominal_overrides() if nominal else {}
     flown = {}  # config -> summary: the zero point (and any repeat) is flown once
     rows = []
     for axis in axes:
         for value in axis_values(axis, points):
             field_value = axis.to_field(value)
-            overrides = {axis.field: field_value}
+            overrides = {**base_overrides, axis.field: field_value}
             config = evaluation_config(pilot, **overrides)
             if config not in flown:
                 flown[config] = evaluate(pilot, track, runs=runs, seed=seed, nthread=nthread,
