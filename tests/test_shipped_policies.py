@@ -22,3 +22,18 @@ def test_shipped_policy_finishes_its_track_in_at_least_90_percent_of_30_runs(tra
     if track in SHIPPED_MEAN_SPEED_MPS:
         assert summary.mean_speed_mps >= 0.9 * SHIPPED_MEAN_SPEED_MPS[track], (
             track, summary.mean_speed_mps)
+
+
+def test_randomization_trained_forest_0_policy_keeps_its_speed_under_its_training_randomization():
+    """policies/forest_0.randomized.npz is flown, as `mjquad eval` flies it, under the randomized
+    dynamics, latency and sensor noise that its stored task holds: 30/30 at 13.74 m/s when it
+    shipped (README, "How robust is a policy?"); over 10 of those runs it keeps 90 % of both."""
+    from mjquad.evaluation.pilots import evaluation_config, load_pilot
+
+    pilot = load_pilot(str(policies_dir() / "forest_0.randomized.npz"))
+    config = evaluation_config(pilot)
+    assert (config.mass_randomization_fraction, config.control_latency_max_steps,
+            config.depth_noise_std_fraction, config.wind_force_max_n) == (0.15, 2, 0.05, 0.75)
+    summary = evaluate(pilot, "forest_0", runs=10, nthread=2).summary
+    assert summary.success_rate >= 0.9, (summary.success_rate, summary.crashes[:3])
+    assert summary.mean_speed_mps >= 0.9 * 13.74, summary.mean_speed_mps
