@@ -6,12 +6,15 @@ them cannot land unnoticed."""
 import pytest
 
 from mjquad.evaluation.evaluate import evaluate
+from mjquad.evaluation.pilots import evaluation_config, load_pilot
 from mjquad.paths import policies_dir
 
 FAMILY_TRACKS = ("forest_0", "office_0", "racing_0", "obstacle_course_0")
 # Mean speed (m/s) of the shipped policies over the 30 runs of the test below;
 # a change that slows a policy by more than 10 % fails below. Raise these when faster ones ship.
 SHIPPED_MEAN_SPEED_MPS = {"forest_0": 13.83}  # measured over these 30 runs (13.835)
+# forest_0.randomized.npz under its training randomization, `mjquad eval --runs 30` when it shipped.
+RANDOMIZED_FOREST_0_MEAN_SPEED_MPS = 13.74
 
 
 @pytest.mark.parametrize("track", FAMILY_TRACKS)
@@ -28,12 +31,10 @@ def test_randomization_trained_forest_0_policy_keeps_its_speed_under_its_trainin
     """policies/forest_0.randomized.npz is flown, as `mjquad eval` flies it, under the randomized
     dynamics, latency and sensor noise that its stored task holds: 30/30 at 13.74 m/s when it
     shipped (README, "How robust is a policy?"); over 10 of those runs it keeps 90 % of both."""
-    from mjquad.evaluation.pilots import evaluation_config, load_pilot
-
     pilot = load_pilot(str(policies_dir() / "forest_0.randomized.npz"))
     config = evaluation_config(pilot)
     assert (config.mass_randomization_fraction, config.control_latency_max_steps,
             config.depth_noise_std_fraction, config.wind_force_max_n) == (0.15, 2, 0.05, 0.75)
     summary = evaluate(pilot, "forest_0", runs=10, nthread=2).summary
     assert summary.success_rate >= 0.9, (summary.success_rate, summary.crashes[:3])
-    assert summary.mean_speed_mps >= 0.9 * 13.74, summary.mean_speed_mps
+    assert summary.mean_speed_mps >= 0.9 * RANDOMIZED_FOREST_0_MEAN_SPEED_MPS, summary.mean_speed_mps
