@@ -519,8 +519,22 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
     return 0
 
 
+def _speed_gate(config, env_config: dict, follows_progress: bool):
+    """The run's SuccessGatedCurriculum, or None where config.speed_gate_success is 0 (off)."""
+    from mjquad_train.speed_gate import SuccessGatedCurriculum
+
+    if not config.speed_gate_success:
+        return None
+    if not follows_progress or "speed_limit_schedule" not in env_config:
+        raise ValueError(f"SB3Config field 'speed_gate_success' = {config.speed_gate_success!r}: "
+                         "this env has no speed curriculum to gate")
+    return SuccessGatedCurriculum(env_config["speed_limit_schedule"], config.speed_gate_success,
+                                  config.speed_gate_window)
+
+
 def _run_sb3(args, config, run_dir: Path, stop) -> int:
     from mjquad.task.curriculum import training_progress
+    from mjquad_train.speed_gate import stage_index
     from mjquad_train.envs import at_progress, env_descriptions, make_vec_env
     from mjquad_train.logging import RunLogger
     from mjquad_train.sb3_ppo import (
@@ -548,9 +562,16 @@ def _run_sb3(args, config, run_dir: Path, stop) -> int:
     # The SB3 adapter wraps our vector env, which knows the task config and the platform.
     env_config, platform_params = env_descriptions(getattr(venv, "vector_env", venv))
     snapshots = _Snapshots(run_dir / "policies", args.export_every, model.num_timesteps)
+    gate = _speed_gate(config, env_config, follows_progress)
+    if gate is not None and model.num_timesteps > 0:  # a resume: the gate as it was at the checkpoint
+        progress = gate.replay_progress_csv(run_dir / "progress.csv", config.total_timesteps, model.num_timesteps)
+        venv.env_method("set_training_progress", progress)
 
     def on_update(env_steps, scalars):
         progress = float(training_progress(env_steps, config.total_timesteps))
+        if gate is not None:
+            progress = gate.update_from_scalars(env_steps, config.total_timesteps, scalars)
+            scalars = {**scalars, "curriculum/progress": progress, "curriculum/speed_limit_mps": gate.speed_limit_mps}
         if follows_progress:
             venv.env_method("set_training_progress", progress)
         logger.write(env_steps, scalars)
@@ -568,7 +589,10 @@ def _run_sb3(args, config, run_dir: Path, stop) -> int:
     if stop():
         return _stopped(stop, run_dir, model.num_timesteps, logger, bar)
     metadata = _policy_metadata(args, wall_s=wall_s, device=config.device)
-    exported_config = at_progress(env_config, float(training_progress(model.num_timesteps, config.total_timesteps)))
+    final_progress = float(training_progress(model.num_timesteps, config.total_timesteps))
+    if gate is not None and gate.stage < stage_index(gate.schedule, final_progress):
+        final_progress = float(gate.schedule[gate.stage][0])  # the run ended held at this stage
+    exported_config = at_progress(env_config, final_progress)
     policy = export_sb3_policy(model, exported_config, platform_params, metadata=metadata)
     policy.save(run_dir / "policy.npz")
     evaluator.finish(model.num_timesteps, policy)

@@ -14,7 +14,7 @@ import re
 import shutil
 import time
 import zipfile
-from dataclasses import asdict, dataclass
+from dataclasses import MISSING, asdict, dataclass, fields
 from pathlib import Path
 from typing import Callable
 
@@ -85,6 +85,12 @@ class SB3Config:
     """torch device"""
     seed: int = 0
     """random seed"""
+    speed_gate_success: float = 0.0
+    """success-gated speed curriculum (mjquad_train.speed_gate, ours): a stage of the speed limit
+    that the steps call for waits until this fraction of the training episodes of the last
+    speed_gate_window updates at the current stage succeeded; 0: off, the steps alone decide"""
+    speed_gate_window: int = 8
+    """updates of the speed gate's success window (each n_steps * n_envs env steps)"""
 
     def __post_init__(self):
         self.policy_hidden = tuple(int(size) for size in self.policy_hidden)
@@ -99,6 +105,10 @@ class SB3Config:
                 f"SB3Config field 'total_timesteps' = {self.total_timesteps} is less than one update: "
                 f"the minimum is n_steps * n_envs = {self.n_steps * self.n_envs}"
             )
+        if not 0.0 <= self.speed_gate_success <= 1.0:
+            raise ValueError(f"SB3Config field 'speed_gate_success' = {self.speed_gate_success!r} must be in [0, 1] (0: off)")
+        if self.speed_gate_window < 1:
+            raise ValueError(f"SB3Config field 'speed_gate_window' = {self.speed_gate_window!r} must be at least 1")
         if (self.n_steps * self.n_envs) % self.batch_size != 0:
             raise ValueError(
                 f"SB3Config field 'batch_size' = {self.batch_size} must divide n_steps * n_envs = {self.n_steps * self.n_envs}"
@@ -223,6 +233,9 @@ def load_sb3_checkpoint(folder, venv: VecEnv, config: SB3Config) -> PPO:
     except (OSError, ValueError) as error:
         raise CheckpointError(f"{config_path}: checkpoint config is missing or corrupt ({error})") from None
     current = json.loads(json.dumps(asdict(config)))
+    # A field added after the checkpoint was written had its default value then.
+    defaults = {f.name: f.default for f in fields(SB3Config) if f.default is not MISSING}
+    stored = {**json.loads(json.dumps({name: defaults[name] for name in current if name in defaults})), **stored}
     for field in sorted(set(stored) | set(current)):
         if field != "total_timesteps" and stored.get(field) != current.get(field):
             raise CheckpointError(

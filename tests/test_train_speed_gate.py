@@ -1,0 +1,137 @@
+"""The success-gated speed curriculum (mjquad_train.speed_gate, `--set speed_gate_success=F`)."""
+
+import csv
+
+import pytest
+
+from mjquad.policy import Policy
+from mjquad_train.sb3_ppo import SB3Config
+from mjquad_train.speed_gate import SuccessGatedCurriculum, stage_index
+
+SCHEDULE = ((0.0, 5.0), (0.2, 10.0), (0.4, 15.0))
+
+
+def test_stage_index_follows_the_schedule_starts():
+    assert [stage_index(SCHEDULE, p) for p in (0.0, 0.19, 0.2, 0.39, 0.4, 1.0)] == [0, 0, 1, 1, 2, 2]
+
+
+def test_a_stage_waits_for_a_full_window_of_successes_at_the_current_limit():
+    gate = SuccessGatedCurriculum(SCHEDULE, min_success=0.5, window_updates=2)
+    # Within stage 0 the progress is the steps' own.
+    assert gate.update(0.1, successes=9, episodes=10) == pytest.approx(0.1)
+    # The steps reach stage 1, but the window holds 9 + 1 of 10 + 10 = 0.5: enough (>=).
+    assert gate.update(0.25, successes=1, episodes=10) == pytest.approx(0.25)
+    assert gate.stage == 1 and gate.speed_limit_mps == 10.0
+    # At stage 1 the window starts empty: stage 2 waits though this update succeeded every time.
+    assert gate.update(0.45, successes=10, episodes=10) == pytest.approx(0.2)
+    assert gate.speed_limit_mps == 10.0
+    # 10 + 4 of 10 + 20 = 0.47 < 0.5: held at stage 1's start.
+    assert gate.update(0.5, successes=4, episodes=20) == pytest.approx(0.2)
+    # The window keeps the last 2 updates: 4 + 8 of 20 + 10 = 0.4, then 8 + 7 of 10 + 10 = 0.75.
+    assert gate.update(0.55, successes=8, episodes=10) == pytest.approx(0.2)
+    assert gate.update(0.6, successes=7, episodes=10) == pytest.approx(0.6)
+    assert gate.stage == 2 and gate.speed_limit_mps == 15.0
+
+
+def test_the_gate_never_moves_a_stage_earlier_than_the_steps():
+    gate = SuccessGatedCurriculum(SCHEDULE, min_success=0.3, window_updates=1)
+    assert [gate.update(p, 10, 10) for p in (0.05, 0.1, 0.15)] == pytest.approx([0.05, 0.1, 0.15])
+    assert gate.stage == 0
+
+
+def test_one_stage_at_a_time_even_where_the_steps_skip_two():
+    gate = SuccessGatedCurriculum(SCHEDULE, min_success=0.3, window_updates=1)
+    assert gate.update(0.5, 10, 10) == pytest.approx(0.2)  # stage 1 now, stage 2 earned at 10 m/s
+    assert gate.update(0.6, 10, 10) == pytest.approx(0.6)
+    assert gate.stage == 2
+
+
+def test_an_update_without_finished_episodes_counts_as_no_success():
+    gate = SuccessGatedCurriculum(SCHEDULE, min_success=0.5, window_updates=2)
+    gate.update(0.25, 0, 0)
+    assert gate.window_success() is None
+    gate.update(0.3, 0, 0)
+    assert gate.window_success() == 0.0 and gate.stage == 0
+
+
+def test_a_resumed_run_rebuilds_the_gate_from_its_progress_log(tmp_path):
+    total = 1000
+    rows = [(100, 10, 0.8), (200, 10, 0.5), (300, 20, 0.25), (400, 0, None), (500, 10, 0.9), (600, 10, 1.0)]
+    live = SuccessGatedCurriculum(SCHEDULE, 0.5, 2)
+    with open(tmp_path / "progress.csv", "w", newline="") as log:
+        writer = csv.writer(log)
+        writer.writerow(["env_steps", "episode/count", "episode/success"])
+        for steps, count, success in rows:
+            writer.writerow([steps, count, "" if success is None else success])
+    expected = [live.update_from_scalars(steps, total, {"episode/count": count, "episode/success": success})
+                for steps, count, success in rows]
+    assert expected == pytest.approx([0.1, 0.2, 0.3, 0.2, 0.5, 0.6])  # held at stage 1 at 400 steps
+    replayed = SuccessGatedCurriculum(SCHEDULE, 0.5, 2)
+    assert replayed.replay_progress_csv(tmp_path / "progress.csv", total, until_steps=400) == pytest.approx(0.2)
+    assert replayed.stage == 1 and replayed.window_success() == pytest.approx(5 / 20)
+    assert replayed.update_from_scalars(500, total, {"episode/count": 10, "episode/success": 0.9}) == pytest.approx(0.5)
+
+
+def test_bad_gate_settings_are_named():
+    with pytest.raises(ValueError, match=r"SB3Config field 'speed_gate_success' = 1\.5 must be in \[0, 1\]"):
+        SB3Config(speed_gate_success=1.5)
+    with pytest.raises(ValueError, match="SB3Config field 'speed_gate_window' = 0 must be at least 1"):
+        SB3Config(speed_gate_window=0)
+    from mjquad_train.cli import _speed_gate
+
+    with pytest.raises(ValueError, match="'speed_gate_success' = 0.3: this env has no speed curriculum to gate"):
+        _speed_gate(SB3Config(speed_gate_success=0.3), {}, follows_progress=False)
+
+
+def _train(tmp_path, *extra):
+    from mjquad_train.cli import main
+
+    return main(["--trainer", "sb3", "--env", "MjQuad-Forest-v1", "--tracks", "forest_1", "--set", "n_envs=2",
+                 "--set", "n_steps=8", "--set", "batch_size=8", "--set", "n_epochs=1", "--set", "policy_hidden=[8]",
+                 "--set", "value_hidden=[8]", "--eval-every", "0", "--no-tensorboard", "--no-progress",
+                 "--runs-dir", str(tmp_path), *extra])
+
+
+def test_sb3_training_holds_the_limit_while_episodes_fail_and_resumes_held(tmp_path):
+    """An untrained policy does not finish forest_1, so the gated run stays at 5 m/s where the
+    -v1 schedule (10 m/s from 20 % of the steps) would have moved on; the log, the snapshot and
+    the final policy say so, and a resume continues held."""
+    gate = ["--set", "speed_gate_success=0.3", "--set", "speed_gate_window=1"]
+    assert _train(tmp_path, *gate, "--total-steps", "64", "--export-every", "48") == 0
+    (run_dir,) = tmp_path.iterdir()
+    with open(run_dir / "progress.csv", newline="") as log:
+        rows = list(csv.DictReader(log))
+    assert [int(row["env_steps"]) for row in rows] == [16, 32, 48, 64]
+    assert all(float(row.get("episode/success") or 0) == 0 for row in rows)
+    assert [float(row["curriculum/speed_limit_mps"]) for row in rows] == [5.0] * 4
+    assert [float(row["curriculum/progress"]) for row in rows] == [0.0] * 4
+    snapshot = Policy.load(run_dir / "policies" / "step_48.npz")
+    assert snapshot.env_config["training_progress"] == 0.0  # ungated: 48 / 64 = 0.75, 20 m/s
+    assert Policy.load(run_dir / "policy.npz").env_config["training_progress"] == 0.0
+
+    assert _train(tmp_path, *gate, "--total-steps", "96", "--resume", str(run_dir)) == 0
+    with open(run_dir / "progress.csv", newline="") as log:
+        rows = list(csv.DictReader(log))
+    assert [int(row["env_steps"]) for row in rows] == [16, 32, 48, 64, 80, 96]
+    assert [float(row["curriculum/speed_limit_mps"]) for row in rows] == [5.0] * 6
+    assert Policy.load(run_dir / "policy.npz").env_config["training_progress"] == 0.0
+
+
+def test_a_checkpoint_written_before_the_gate_existed_still_resumes(tmp_path):
+    """Its config file lacks the speed_gate fields; they had their default (off) then."""
+    import json
+
+    from mjquad_train.checkpoint import CheckpointError
+    from mjquad_train.sb3_ppo import load_sb3_checkpoint, make_sb3_ppo, save_sb3_checkpoint, wrap_env
+    from test_train_sb3 import _config, _venv
+
+    config = _config(total_timesteps=8 * 128, policy_hidden=(16,), value_hidden=(16,), n_epochs=1)
+    model = make_sb3_ppo(wrap_env(_venv(), config), config)
+    save_sb3_checkpoint(tmp_path, model, config)
+    config_file = tmp_path / "sb3_config.json"
+    stored = json.loads(config_file.read_text())
+    config_file.write_text(json.dumps({k: v for k, v in stored.items() if not k.startswith("speed_gate")}))
+    assert load_sb3_checkpoint(tmp_path, _venv(), config).num_timesteps == 0
+    gated = _config(total_timesteps=8 * 128, policy_hidden=(16,), value_hidden=(16,), n_epochs=1, speed_gate_success=0.3)
+    with pytest.raises(CheckpointError, match=r"field 'config\.speed_gate_success' = 0\.0 does not match this run \(0\.3\)"):
+        load_sb3_checkpoint(tmp_path, _venv(), gated)
