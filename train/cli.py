@@ -534,7 +534,6 @@ def _speed_gate(config, env_config: dict, follows_progress: bool):
 
 def _run_sb3(args, config, run_dir: Path, stop) -> int:
     from mjquad.task.curriculum import training_progress
-    from mjquad_train.speed_gate import stage_index
     from mjquad_train.envs import at_progress, env_descriptions, make_vec_env
     from mjquad_train.logging import RunLogger
     from mjquad_train.sb3_ppo import (
@@ -590,8 +589,8 @@ def _run_sb3(args, config, run_dir: Path, stop) -> int:
         return _stopped(stop, run_dir, model.num_timesteps, logger, bar)
     metadata = _policy_metadata(args, wall_s=wall_s, device=config.device)
     final_progress = float(training_progress(model.num_timesteps, config.total_timesteps))
-    if gate is not None and gate.stage < stage_index(gate.schedule, final_progress):
-        final_progress = float(gate.schedule[gate.stage][0])  # the run ended held at this stage
+    if gate is not None:
+        final_progress = gate.progress(final_progress)  # a run that ended held: its stage's start
     exported_config = at_progress(env_config, final_progress)
     policy = export_sb3_policy(model, exported_config, platform_params, metadata=metadata)
     policy.save(run_dir / "policy.npz")

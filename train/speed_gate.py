@@ -2,11 +2,12 @@
 
 The thesis raises the speed limit v_max at fixed fractions of training. A track whose turns the
 policy cannot yet fly at the current limit then gets the next, higher one all the same: on
-forest_3 and office_3 the SB3 `-v1` runs were at a training success of 0.11 and 0.02 when the
-limit left 5 m/s (forest_0 and forest_1, which learned, were at 0.35), and they learned speed
-but never the braking into the hairpin. Here a stage change that the steps call for waits until
-the training episodes of the last `window_updates` updates at the current stage succeeded at
-least `min_success` of the time. The gate only ever delays a stage; it never moves one earlier.
+forest_3 and office_3 the SB3 `-v1` runs were at a training success of 0.10 and 0.02 over the 8
+updates before the limit left 5 m/s (forest_0 and forest_1, which learned, were at 0.31 and
+0.32), and they learned speed but never the braking into their turns. Here a stage change that
+the steps call for waits until the training episodes of the last `window_updates` updates at the
+current stage succeeded at least `min_success` of the time. The gate only ever delays a stage;
+it never moves one earlier.
 
 The gate is a function of the logged (env steps, successes, episodes) of each update, so a
 resumed run rebuilds it by replaying its progress.csv (`replay_progress_csv`).
@@ -68,7 +69,12 @@ class SuccessGatedCurriculum:
             if success is not None and success >= self.min_success:
                 self.stage += 1  # one stage at a time: each is earned at its own limit
                 self._window.clear()
-        if wanted == self.stage:
+        return self.progress(step_progress)
+
+    def progress(self, step_progress: float) -> float:
+        """The progress the environments get at `step_progress` in the current stage: the steps'
+        own within it, else the stage's start (so v_max stays the stage's)."""
+        if stage_index(self.schedule, step_progress) == self.stage:
             return float(step_progress)
         return float(self.schedule[self.stage][0])
 
