@@ -6,7 +6,8 @@ import pytest
 
 from mjquad.policy import Policy
 from mjquad_train.sb3_ppo import SB3Config
-from mjquad_train.speed_gate import SuccessGatedCurriculum, stage_index
+from mjquad.task.curriculum import stage_index
+from mjquad_train.speed_gate import SuccessGatedCurriculum
 
 SCHEDULE = ((0.0, 5.0), (0.2, 10.0), (0.4, 15.0))
 
@@ -135,3 +136,10 @@ def test_a_checkpoint_written_before_the_gate_existed_still_resumes(tmp_path):
     gated = _config(total_timesteps=8 * 128, policy_hidden=(16,), value_hidden=(16,), n_epochs=1, speed_gate_success=0.3)
     with pytest.raises(CheckpointError, match=r"field 'config\.speed_gate_success' = 0\.0 does not match this run \(0\.3\)"):
         load_sb3_checkpoint(tmp_path, _venv(), gated)
+
+
+def test_a_gated_resume_without_its_progress_log_is_refused_by_name(tmp_path):
+    gate = SuccessGatedCurriculum(SCHEDULE, 0.3, 8)
+    with pytest.raises(FileNotFoundError, match=r"progress\.csv: the speed gate \(speed_gate_success\) of a "
+                                                 r"resumed run is rebuilt from this log, which is missing"):
+        gate.replay_progress_csv(tmp_path / "progress.csv", 1000, until_steps=400)

@@ -567,8 +567,9 @@ def _run_sb3(args, config, run_dir: Path, stop) -> int:
         venv.env_method("set_training_progress", progress)
 
     def on_update(env_steps, scalars):
-        progress = float(training_progress(env_steps, config.total_timesteps))
-        if gate is not None:
+        if gate is None:
+            progress = float(training_progress(env_steps, config.total_timesteps))
+        else:
             progress = gate.update_from_scalars(env_steps, config.total_timesteps, scalars)
             scalars = {**scalars, "curriculum/progress": progress, "curriculum/speed_limit_mps": gate.speed_limit_mps}
         if follows_progress:

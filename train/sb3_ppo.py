@@ -234,8 +234,8 @@ def load_sb3_checkpoint(folder, venv: VecEnv, config: SB3Config) -> PPO:
         raise CheckpointError(f"{config_path}: checkpoint config is missing or corrupt ({error})") from None
     current = json.loads(json.dumps(asdict(config)))
     # A field added after the checkpoint was written had its default value then.
-    defaults = {f.name: f.default for f in fields(SB3Config) if f.default is not MISSING}
-    stored = {**json.loads(json.dumps({name: defaults[name] for name in current if name in defaults})), **stored}
+    defaults = json.loads(json.dumps({f.name: f.default for f in fields(SB3Config) if f.default is not MISSING}))
+    stored = {**defaults, **stored}
     for field in sorted(set(stored) | set(current)):
         if field != "total_timesteps" and stored.get(field) != current.get(field):
             raise CheckpointError(

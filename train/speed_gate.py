@@ -21,16 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mjquad.task.curriculum import training_progress
+from mjquad.task.curriculum import stage_index, training_progress
 
 SUCCESS_COLUMN = "episode/success"
 COUNT_COLUMN = "episode/count"
-
-
-def stage_index(schedule, progress: float) -> int:
-    """Index of the schedule's stage ((start progress, v_max), ...) in effect at `progress`."""
-    starts = np.asarray([start for start, _ in schedule], dtype=float)
-    return int(np.clip(np.sum(progress >= starts) - 1, 0, len(schedule) - 1))
 
 
 class SuccessGatedCurriculum:
@@ -38,10 +32,7 @@ class SuccessGatedCurriculum:
     stage's recent training success reaches `min_success`."""
 
     def __init__(self, schedule, min_success: float, window_updates: int):
-        if not 0.0 < min_success <= 1.0:
-            raise ValueError(f"speed gate: min_success = {min_success!r} must be in (0, 1]")
-        if window_updates < 1:
-            raise ValueError(f"speed gate: window_updates = {window_updates!r} must be at least 1")
+        # SB3Config checks both settings (speed_gate_success, speed_gate_window).
         self.schedule = tuple(tuple(entry) for entry in schedule)
         self.min_success = float(min_success)
         self.stage = 0
@@ -63,7 +54,7 @@ class SuccessGatedCurriculum:
         for the next rollout: `step_progress` while the steps are within the current stage, the
         current stage's start while a later stage waits for the gate."""
         self._window.append((float(successes), float(episodes)))
-        wanted = stage_index(self.schedule, step_progress)
+        wanted = int(stage_index(self.schedule, step_progress))
         if wanted > self.stage:
             success = self.window_success()
             if success is not None and success >= self.min_success:
@@ -74,7 +65,7 @@ class SuccessGatedCurriculum:
     def progress(self, step_progress: float) -> float:
         """The progress the environments get at `step_progress` in the current stage: the steps'
         own within it, else the stage's start (so v_max stays the stage's)."""
-        if stage_index(self.schedule, step_progress) == self.stage:
+        if int(stage_index(self.schedule, step_progress)) == self.stage:
             return float(step_progress)
         return float(self.schedule[self.stage][0])
 
@@ -88,11 +79,13 @@ class SuccessGatedCurriculum:
 
     def replay_progress_csv(self, path, total_steps: int, until_steps: int) -> float:
         """Rebuild the gate from a run's progress.csv rows up to `until_steps` (the checkpoint a
-        resume starts from); returns the progress for the next rollout."""
+        resume starts from); returns the progress for the next rollout. Without the log the gate
+        cannot be rebuilt: starting it again at the first stage would drop a resumed run's limit."""
         progress = 0.0
         path = Path(path)
         if not path.is_file():
-            return progress
+            raise FileNotFoundError(f"{path}: the speed gate (speed_gate_success) of a resumed run is "
+                                    "rebuilt from this log, which is missing")
         with open(path, newline="", encoding="utf-8") as log:
             for row in csv.DictReader(log):
                 steps = int(row["env_steps"])

@@ -10,14 +10,18 @@ from __future__ import annotations
 import numpy as np
 
 
-def speed_limit_mps(schedule, training_progress, xp=np):
-    """v_max (m/s) of `schedule` ((start progress, v_max), ... by ascending start) at
-    `training_progress`: the value of the last entry whose start <= progress, the first entry's
-    below the first start."""
+def stage_index(schedule, training_progress, xp=np):
+    """Index of the entry of `schedule` ((start progress, v_max), ... by ascending start) in
+    effect at `training_progress`: the last whose start <= progress, the first below the first
+    start."""
     starts = xp.asarray([start for start, _ in schedule])
+    return xp.clip(xp.sum(training_progress >= starts) - 1, 0, len(schedule) - 1)
+
+
+def speed_limit_mps(schedule, training_progress, xp=np):
+    """v_max (m/s) of `schedule` at `training_progress` (the entry of stage_index)."""
     values = xp.asarray([value for _, value in schedule])
-    index = xp.clip(xp.sum(training_progress >= starts) - 1, 0, len(schedule) - 1)
-    return values[index]
+    return values[stage_index(schedule, training_progress, xp)]
 
 
 def training_progress(done, total: int, xp=np):
