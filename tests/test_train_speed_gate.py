@@ -55,6 +55,29 @@ def test_an_update_without_finished_episodes_counts_as_no_success():
     assert gate.window_success() == 0.0 and gate.stage == 0
 
 
+def test_a_fallback_steps_back_once_and_caps_the_run_at_the_stage_below():
+    gate = SuccessGatedCurriculum(SCHEDULE, min_success=0.5, window_updates=2, fallback_success=0.25)
+    gate.update(0.1, 8, 10)
+    assert gate.update(0.25, 6, 10) == pytest.approx(0.25) and gate.stage == 1  # 14 / 20 = 0.7
+    # At stage 1: 2 + 2 of 10 + 10 = 0.2 < 0.25, so back to stage 0 and its start.
+    assert gate.update(0.3, 2, 10) == pytest.approx(0.3)  # window not full yet: still at stage 1
+    assert gate.update(0.35, 2, 10) == pytest.approx(0.0)
+    assert gate.stage == 0 and gate.top_stage == 0 and gate.speed_limit_mps == 5.0
+    # Stage 0 is now the top: a full window of successes does not raise the limit again.
+    assert [gate.update(p, 10, 10) for p in (0.4, 0.45, 0.5)] == pytest.approx([0.0, 0.0, 0.0])
+    assert gate.stage == 0
+
+
+def test_a_fallback_needs_a_full_window_below_its_threshold():
+    gate = SuccessGatedCurriculum(SCHEDULE, min_success=0.3, window_updates=2, fallback_success=0.2)
+    gate.update(0.25, 10, 10)
+    gate.update(0.3, 10, 10)
+    assert gate.stage == 1  # 20 / 20
+    gate.update(0.35, 0, 10)  # one update at 0 %: the window is not full
+    gate.update(0.4, 5, 10)  # 0 + 5 of 20 = 0.25 >= 0.2: kept; stage 2 waits (0.25 < 0.3)
+    assert gate.stage == 1 and gate.top_stage == 2
+
+
 def test_a_resumed_run_rebuilds_the_gate_from_its_progress_log(tmp_path):
     total = 1000
     rows = [(100, 10, 0.8), (200, 10, 0.5), (300, 20, 0.25), (400, 0, None), (500, 10, 0.9), (600, 10, 1.0)]
@@ -78,6 +101,11 @@ def test_bad_gate_settings_are_named():
         SB3Config(speed_gate_success=1.5)
     with pytest.raises(ValueError, match="SB3Config field 'speed_gate_window' = 0 must be at least 1"):
         SB3Config(speed_gate_window=0)
+    with pytest.raises(ValueError, match=r"SB3Config field 'speed_gate_fallback' = 0\.4 must be in "
+                                         r"\(0, speed_gate_success = 0\.3\)"):
+        SB3Config(speed_gate_success=0.3, speed_gate_fallback=0.4)
+    with pytest.raises(ValueError, match=r"'speed_gate_fallback' = 0\.1 must be in \(0, speed_gate_success = 0\.0\)"):
+        SB3Config(speed_gate_fallback=0.1)  # a fallback without the gate
     from mjquad_train.cli import _speed_gate
 
     with pytest.raises(ValueError, match="'speed_gate_success' = 0.3: this env has no speed curriculum to gate"):

@@ -529,7 +529,7 @@ def _speed_gate(config, env_config: dict, follows_progress: bool):
         raise ValueError(f"SB3Config field 'speed_gate_success' = {config.speed_gate_success!r}: "
                          "this env has no speed curriculum to gate")
     return SuccessGatedCurriculum(env_config["speed_limit_schedule"], config.speed_gate_success,
-                                  config.speed_gate_window)
+                                  config.speed_gate_window, config.speed_gate_fallback)
 
 
 def _run_sb3(args, config, run_dir: Path, stop) -> int:

@@ -91,6 +91,9 @@ class SB3Config:
     speed_gate_window updates at the current stage succeeded; 0: off, the steps alone decide"""
     speed_gate_window: int = 8
     """updates of the speed gate's success window (each n_steps * n_envs env steps)"""
+    speed_gate_fallback: float = 0.0
+    """with the gate on: a stage whose window succeeded less than this fraction is left for the
+    one below, which stays the run's top stage; 0: off, a stage once reached is kept"""
 
     def __post_init__(self):
         self.policy_hidden = tuple(int(size) for size in self.policy_hidden)
@@ -109,6 +112,9 @@ class SB3Config:
             raise ValueError(f"SB3Config field 'speed_gate_success' = {self.speed_gate_success!r} must be in [0, 1] (0: off)")
         if self.speed_gate_window < 1:
             raise ValueError(f"SB3Config field 'speed_gate_window' = {self.speed_gate_window!r} must be at least 1")
+        if self.speed_gate_fallback and not 0.0 < self.speed_gate_fallback < self.speed_gate_success:
+            raise ValueError(f"SB3Config field 'speed_gate_fallback' = {self.speed_gate_fallback!r} must be in "
+                             f"(0, speed_gate_success = {self.speed_gate_success!r}) (0: off)")
         if (self.n_steps * self.n_envs) % self.batch_size != 0:
             raise ValueError(
                 f"SB3Config field 'batch_size' = {self.batch_size} must divide n_steps * n_envs = {self.n_steps * self.n_envs}"

@@ -6,8 +6,13 @@ forest_3 and office_3 the SB3 `-v1` runs were at a training success of 0.10 and 
 updates before the limit left 5 m/s (forest_0 and forest_1, which learned, were at 0.31 and
 0.32), and they learned speed but never the braking into their turns. Here a stage change that
 the steps call for waits until the training episodes of the last `window_updates` updates at the
-current stage succeeded at least `min_success` of the time. The gate only ever delays a stage;
-it never moves one earlier.
+current stage succeeded at least `min_success` of the time. The gate never moves a stage earlier
+than the steps do.
+
+With `fallback_success` > 0 it also steps back: a stage whose window succeeded less than that is
+left for the one below, which becomes the run's top stage for good. Trained on at 20 m/s, the
+gated forest_3 run lost the turn it had learned (training success 0.17-0.21 against 0.3 at the
+stage change); the fallback keeps a run at the fastest limit whose success holds.
 
 The gate is a function of the logged (env steps, successes, episodes) of each update, so a
 resumed run rebuilds it by replaying its progress.csv (`replay_progress_csv`).
@@ -31,11 +36,14 @@ class SuccessGatedCurriculum:
     """The training progress the environments get, held at the current stage's start until the
     stage's recent training success reaches `min_success`."""
 
-    def __init__(self, schedule, min_success: float, window_updates: int):
-        # SB3Config checks both settings (speed_gate_success, speed_gate_window).
+    def __init__(self, schedule, min_success: float, window_updates: int,
+                 fallback_success: float = 0.0):
+        # SB3Config checks the settings (speed_gate_success, speed_gate_window, speed_gate_fallback).
         self.schedule = tuple(tuple(entry) for entry in schedule)
         self.min_success = float(min_success)
+        self.fallback_success = float(fallback_success)
         self.stage = 0
+        self.top_stage = len(self.schedule) - 1  # lowered by a fallback, never raised again
         self._window = deque(maxlen=int(window_updates))
 
     @property
@@ -54,12 +62,15 @@ class SuccessGatedCurriculum:
         for the next rollout: `step_progress` while the steps are within the current stage, the
         current stage's start while a later stage waits for the gate."""
         self._window.append((float(successes), float(episodes)))
-        wanted = int(stage_index(self.schedule, step_progress))
-        if wanted > self.stage:
-            success = self.window_success()
-            if success is not None and success >= self.min_success:
-                self.stage += 1  # one stage at a time: each is earned at its own limit
-                self._window.clear()
+        wanted = min(int(stage_index(self.schedule, step_progress)), self.top_stage)
+        success = self.window_success()
+        if success is not None and self.stage > 0 and success < self.fallback_success:
+            self.stage -= 1  # this limit loses what the one below had earned
+            self.top_stage = self.stage
+            self._window.clear()
+        elif wanted > self.stage and success is not None and success >= self.min_success:
+            self.stage += 1  # one stage at a time: each is earned at its own limit
+            self._window.clear()
         return self.progress(step_progress)
 
     def progress(self, step_progress: float) -> float:
