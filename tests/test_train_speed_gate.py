@@ -59,8 +59,8 @@ def test_a_fallback_steps_back_once_and_caps_the_run_at_the_stage_below():
     gate = SuccessGatedCurriculum(SCHEDULE, min_success=0.5, window_updates=2, fallback_success=0.25)
     gate.update(0.1, 8, 10)
     assert gate.update(0.25, 6, 10) == pytest.approx(0.25) and gate.stage == 1  # 14 / 20 = 0.7
-    # At stage 1: 2 + 2 of 10 + 10 = 0.2 < 0.25, so back to stage 0 and its start.
     assert gate.update(0.3, 2, 10) == pytest.approx(0.3)  # window not full yet: still at stage 1
+    # At stage 1: 2 + 2 of 10 + 10 = 0.2 < 0.25, so back to stage 0 and its start.
     assert gate.update(0.35, 2, 10) == pytest.approx(0.0)
     assert gate.stage == 0 and gate.top_stage == 0 and gate.speed_limit_mps == 5.0
     # Stage 0 is now the top: a full window of successes does not raise the limit again.

@@ -34,7 +34,8 @@ COUNT_COLUMN = "episode/count"
 
 class SuccessGatedCurriculum:
     """The training progress the environments get, held at the current stage's start until the
-    stage's recent training success reaches `min_success`."""
+    stage's recent training success reaches `min_success`, and stepped back a stage (for good)
+    where it falls below `fallback_success`."""
 
     def __init__(self, schedule, min_success: float, window_updates: int,
                  fallback_success: float = 0.0):
@@ -60,7 +61,8 @@ class SuccessGatedCurriculum:
     def update(self, step_progress: float, successes: float, episodes: float) -> float:
         """Record one update's finished episodes (`successes` of `episodes`); return the progress
         for the next rollout: `step_progress` while the steps are within the current stage, the
-        current stage's start while a later stage waits for the gate."""
+        current stage's start while a later stage waits for the gate or lies above the top stage
+        that a fallback left."""
         self._window.append((float(successes), float(episodes)))
         wanted = min(int(stage_index(self.schedule, step_progress)), self.top_stage)
         success = self.window_success()
