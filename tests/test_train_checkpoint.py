@@ -63,6 +63,22 @@ def test_damaged_and_mismatched_checkpoints_name_file_and_field(tmp_path):
     load_checkpoint(path, template, vars(longer), META, config_may_differ=("total_timesteps",))  # allowed
 
 
+def test_a_checkpoint_older_than_a_config_field_reads_it_at_its_default(tmp_path):
+    from mjquad_train.cli import JAX_FIELDS_ADDED_LATER
+
+    config = PPOConfig(**SMALL)
+    train, host = _trained(config)
+    before_the_gate = {key: value for key, value in vars(config).items() if key not in JAX_FIELDS_ADDED_LATER}
+    path = save_checkpoint(tmp_path / "old.npz", host, before_the_gate, META)
+    template = train.checkpoint_template()
+    load_checkpoint(path, template, vars(config), META, config_defaults=JAX_FIELDS_ADDED_LATER)
+    with pytest.raises(CheckpointError, match=r"old\.npz: field 'config\.speed_gate_fallback' = None does not match"):
+        load_checkpoint(path, template, vars(config), META)  # without the defaults, a missing field
+    window = PPOConfig(**SMALL, speed_gate_window=4)
+    with pytest.raises(CheckpointError, match=r"field 'config\.speed_gate_window' = 8 does not match this run \(4\)"):
+        load_checkpoint(path, template, vars(window), META, config_defaults=JAX_FIELDS_ADDED_LATER)
+
+
 def test_folder_keeps_the_newest(tmp_path):
     folder = CheckpointFolder(tmp_path, keep=2)
     for step in (5, 10, 15):

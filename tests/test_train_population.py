@@ -88,6 +88,26 @@ def test_population_checkpoint_restores_every_run():
     assert train.env_steps(restored) == train.env_steps(state)
 
 
+def test_each_run_of_a_population_has_its_own_speed_gate():
+    from mjquad_train.speed_gate import SuccessGatedCurriculum
+
+    schedule = ((0.0, 5.0), (0.2, 10.0), (0.4, 15.0))
+    config = PPOConfig(num_runs=2, **{**SMALL, "total_timesteps": 16 * 8 * 10, "updates_per_chunk": 5},
+                       speed_gate_success=0.1, speed_gate_window=2)
+    train = make_train(config, MirroredPointReach(), speed_schedule=schedule)
+    chunks = []
+    state = train(jax.random.PRNGKey(0), lambda state, log: chunks.append(log))
+    log = {name: np.concatenate([chunk[name] for chunk in chunks], axis=-1) for name in chunks[0]}  # (R, K)
+    for run in range(2):
+        replay = SuccessGatedCurriculum(schedule, 0.1, 2)
+        expected = [replay.update((update + 1) / 10, successes, episodes) for update, (successes, episodes)
+                    in enumerate(zip(log["episode/success"][run], log["episode/count"][run]))]
+        np.testing.assert_allclose(log["curriculum/progress"][run], expected, rtol=1e-6)
+        assert train.progress(state, run) == pytest.approx(replay.progress(1.0))
+    # The runs learn opposite actions from different keys: their gates did not move together.
+    assert not np.array_equal(log["curriculum/progress"][0], log["curriculum/progress"][1])
+
+
 def test_cli_population_on_mjx_writes_one_policy_per_track(tmp_path):
     from mjquad.policy import Policy
     from mjquad.task.observation import observation_size

@@ -2,6 +2,7 @@
 
 import csv
 
+import numpy as np
 import pytest
 
 from mjquad.policy import Policy
@@ -171,3 +172,86 @@ def test_a_gated_resume_without_its_progress_log_is_refused_by_name(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"progress\.csv: the speed gate \(speed_gate_success\) of a "
                                                  r"resumed run is rebuilt from this log, which is missing"):
         gate.replay_progress_csv(tmp_path / "progress.csv", 1000, until_steps=400)
+
+
+# ----- the JAX trainer's gate: the same rules inside the compiled update -----
+
+def _jax_gated_run(**changes):
+    import jax
+
+    from mjquad_train.jax_ppo import PPOConfig, make_train
+    from mjquad_train.toy_env import PointReachJax
+
+    config = PPOConfig(**{**dict(total_timesteps=32 * 8 * 10, num_envs=32, num_steps=8, num_minibatches=2,
+                                 update_epochs=1, policy_hidden=(8,), value_hidden=(8,), updates_per_chunk=4,
+                                 speed_gate_success=0.3, speed_gate_window=2, speed_gate_fallback=0.1), **changes})
+    train = make_train(config, PointReachJax(), speed_schedule=SCHEDULE)
+    chunks = []
+    state = train(jax.random.PRNGKey(0), lambda state, log: chunks.append(log))
+    log = {name: np.concatenate([chunk[name] for chunk in chunks]) for name in chunks[0]}
+    return train, state, log
+
+
+def test_the_jax_gate_moves_as_the_numpy_gate_does_on_the_same_episodes():
+    train, state, log = _jax_gated_run()
+    replay = SuccessGatedCurriculum(SCHEDULE, 0.3, 2, fallback_success=0.1)
+    expected = [replay.update((update + 1) / 10, successes, episodes)
+                for update, (successes, episodes) in enumerate(zip(log["episode/success"], log["episode/count"]))]
+    np.testing.assert_allclose(log["curriculum/progress"], expected, rtol=1e-6)
+    # This seed's episodes make the gate rise to 15 m/s, then fall back to 10 m/s for good.
+    assert 15.0 in log["curriculum/speed_limit_mps"] and log["curriculum/speed_limit_mps"][-1] == 10.0
+    assert replay.stage == 1 and replay.top_stage == 1
+    host_gate = train.shard0(state)["gate"]
+    assert int(host_gate.stage) == 1 and int(host_gate.top_stage) == 1
+    # What the environments get and what a policy exported now stores: stage 1's start, exactly.
+    assert train.progress(state) == 0.2
+    assert float(np.ravel(state.env_state.info["train_progress"])[0]) == pytest.approx(log["curriculum/progress"][-2])
+
+
+def test_a_jax_checkpoint_carries_the_gate():
+    import jax
+
+    train, state, _ = _jax_gated_run()
+    template = train.checkpoint_template()
+    host = train.shard0(state)
+    assert jax.tree.map(lambda leaf: (leaf.shape, str(leaf.dtype)), template["gate"]) == \
+        jax.tree.map(lambda leaf: (leaf.shape, str(leaf.dtype)), host["gate"])
+    restored = train.init(None, restored=host)
+    assert train.progress(restored) == 0.2
+    np.testing.assert_array_equal(train.shard0(restored)["gate"].episodes, host["gate"].episodes)
+
+
+def test_bad_jax_gate_settings_are_named():
+    from mjquad_train.jax_ppo import PPOConfig, make_train
+    from mjquad_train.toy_env import PointReachJax
+
+    with pytest.raises(ValueError, match=r"PPOConfig field 'speed_gate_fallback' = 0\.4 must be in "
+                                         r"\(0, speed_gate_success = 0\.3\)"):
+        PPOConfig(speed_gate_success=0.3, speed_gate_fallback=0.4)
+    with pytest.raises(ValueError, match="PPOConfig field 'speed_gate_window' = 0 must be at least 1"):
+        PPOConfig(speed_gate_window=0)
+    with pytest.raises(ValueError, match="'speed_gate_success' = 0.3: this env has no speed curriculum to gate"):
+        make_train(PPOConfig(speed_gate_success=0.3, num_envs=8, num_steps=8, num_minibatches=1), PointReachJax())
+
+
+def test_jax_cli_population_on_mjx_exports_each_run_at_its_gated_limit(tmp_path):
+    import yaml
+
+    from mjquad_train.cli import main
+
+    # One update of 32 steps per run: no window fills, so both runs stay at the first stage,
+    # where the steps alone (progress 1.0 at the end) would have reached 20 m/s.
+    assert main(["--trainer", "jax", "--env", "MjQuad-Forest-v1", "--tracks", "forest_0", "forest_1",
+                 "--env-set", "observation=privileged", "--set", "num_runs=2", "--set", "num_envs=8",
+                 "--set", "num_steps=4", "--set", "num_minibatches=2", "--set", "update_epochs=1",
+                 "--set", "policy_hidden=[8,8]", "--set", "value_hidden=[8,8]", "--set", "updates_per_chunk=1",
+                 "--set", "speed_gate_success=0.3", "--set", "speed_gate_fallback=0.2",
+                 "--total-steps", "32", "--eval-every", "0", "--no-tensorboard", "--no-progress",
+                 "--runs-dir", str(tmp_path)]) == 0
+    (run_dir,) = tmp_path.iterdir()
+    assert yaml.safe_load((run_dir / "config.yaml").read_text())["config"]["speed_gate_fallback"] == 0.2
+    (row,) = csv.DictReader(open(run_dir / "progress.csv", newline=""))
+    assert float(row["forest_1/curriculum/speed_limit_mps"]) == 5.0 and float(row["curriculum/progress"]) == 0.0
+    for track in ("forest_0", "forest_1"):
+        policy = Policy.load(run_dir / "policies" / f"{track}.npz")
+        assert policy.env_config["training_progress"] == 0.0  # ungated: 1.0, 20 m/s

@@ -49,11 +49,13 @@ def save_checkpoint(path, tree, config: dict, meta: dict) -> Path:
     return path
 
 
-def load_checkpoint(path, template, config: dict, meta: dict, config_may_differ=()):
+def load_checkpoint(path, template, config: dict, meta: dict, config_may_differ=(), config_defaults=None):
     """Read a checkpoint into the structure of `template` (a pytree of arrays or ShapeDtypeStructs).
 
     config and meta are what the current run expects; every config field except those named in
-    config_may_differ, and every meta field given, must be equal. Returns (tree, stored_meta).
+    config_may_differ, and every meta field given, must be equal. A field of config_defaults
+    ({field: default}) that the stored config lacks (written before the field existed) reads as
+    its default. Returns (tree, stored_meta).
     Raises CheckpointError naming the file and the field on any difference or damage.
     """
     path = Path(path)
@@ -81,7 +83,7 @@ def load_checkpoint(path, template, config: dict, meta: dict, config_may_differ=
             raise CheckpointError(
                 f"{path}: field 'meta.{field}' = {stored_meta.get(field)!r} does not match this run ({expected!r})"
             )
-    stored_config = read_json("config")
+    stored_config = {**_json_normalized(config_defaults or {}), **read_json("config")}
     expected_config = _json_normalized(config)
     for field in sorted(set(stored_config) | set(expected_config)):
         if field in config_may_differ:

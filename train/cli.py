@@ -43,7 +43,10 @@ DEFAULT_ENV_ID = "MjQuad-Forest-v0"
 
 TRAINERS = ("jax", "sb3")
 # Per-run scalars logged for each run of a population (--set num_runs=R), as "<track>/<name>".
-POPULATION_SCALARS = ("episode/return", "episode/success", "episode/waypoints_passed", "episode/mean_speed_mps")
+POPULATION_SCALARS = ("episode/return", "episode/success", "episode/waypoints_passed", "episode/mean_speed_mps",
+                      "curriculum/speed_limit_mps")
+# JAX PPO config fields newer than some checkpoints, at the defaults those were trained with.
+JAX_FIELDS_ADDED_LATER = {"speed_gate_success": 0.0, "speed_gate_window": 8, "speed_gate_fallback": 0.0}
 # Env steps between evaluation flights: about a dozen per run of each trainer's usual budget.
 EVAL_EVERY_DEFAULT = {"jax": 50_000_000, "sb3": 5_000_000}
 CHECKPOINT_EVERY_DEFAULT = 10_000_000
@@ -404,7 +407,6 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
     if args.distributed:
         jax.distributed.initialize()
     from mjquad_train.checkpoint import CheckpointFolder, load_checkpoint
-    from mjquad.task.curriculum import training_progress
     from mjquad_train.envs import at_progress, env_descriptions, make_functional_env
     from mjquad_train.jax_ppo import make_train
     from mjquad_train.logging import RunLogger, chunk_scalars
@@ -414,7 +416,8 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
         devices = jax.devices()
         config = dataclasses.replace(config, num_shards=len(devices))
     env = make_functional_env(args.env, **_env_constructor_kwargs(args.env_kwargs))
-    trainer = make_train(config, env, devices)
+    env_config, platform_params = env_descriptions(env)
+    trainer = make_train(config, env, devices, speed_schedule=env_config.get("speed_limit_schedule"))
     population = config.num_runs > 1
     is_writer = jax.process_index() == 0
     checkpoints = CheckpointFolder(run_dir / "checkpoints")
@@ -424,6 +427,7 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
         restored, _ = _resume_from(reversed(checkpoints.all()), lambda path: load_checkpoint(
             path, trainer.checkpoint_template(), config_dict, meta,
             config_may_differ=("total_timesteps", "updates_per_chunk", "num_shards"),
+            config_defaults=JAX_FIELDS_ADDED_LATER,
         ), checkpoints.folder)
         state = trainer.init(None, restored=restored)
     else:
@@ -438,7 +442,6 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
     # One run's flights are the periodic evaluation; a population's policies are evaluated after training.
     evaluator = _evaluator(args, run_dir, logger, final_steps, trainer.env_steps(state),
                            enabled=is_writer and not population)
-    env_config, platform_params = env_descriptions(env)
     clock = {"time": time.perf_counter(), "steps": trainer.env_steps(state), "checkpoint_steps": trainer.env_steps(state)}
     snapshots = _Snapshots(run_dir / "policies", args.export_every, trainer.env_steps(state))
 
@@ -447,6 +450,10 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
             host = trainer.shard0(state)
             update_step = trainer.env_steps(state) // config.steps_per_update
             checkpoints.save(update_step, host, config_dict, {**meta, "env_steps": trainer.env_steps(state)})
+
+    def config_of_run(state, run):
+        """The task config run `run` trains at now (its speed limit, held by its gate if any)."""
+        return at_progress(env_config, trainer.progress(state, run))
 
     def on_chunk(state, log):
         latest_state["state"] = state
@@ -466,18 +473,18 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
         if env_steps - clock["checkpoint_steps"] >= args.checkpoint_every:
             save_checkpoint(state)
             clock["checkpoint_steps"] = env_steps
-        exported_config = at_progress(env_config, float(training_progress(env_steps, final_steps)))
         if is_writer and snapshots.due(env_steps):
             snapshot_metadata = _policy_metadata(args, env_steps=env_steps)
             if population:
                 for run, name in enumerate(variant_names):
                     snapshots.save(env_steps, trainer.export_policy(
-                        state, exported_config, platform_params, {**snapshot_metadata, "track": name, "run": run},
-                        run=run), prefix=f"{name}.")
+                        state, config_of_run(state, run), platform_params,
+                        {**snapshot_metadata, "track": name, "run": run}, run=run), prefix=f"{name}.")
             else:
-                snapshots.save(env_steps, trainer.export_policy(state, exported_config, platform_params,
+                snapshots.save(env_steps, trainer.export_policy(state, config_of_run(state, 0), platform_params,
                                                                 snapshot_metadata))
-        evaluator.maybe_evaluate(env_steps, lambda: trainer.export_policy(state, exported_config, platform_params))
+        evaluator.maybe_evaluate(env_steps, lambda: trainer.export_policy(state, config_of_run(state, 0),
+                                                                          platform_params))
         if args.max_wall_s is not None and now - started > args.max_wall_s:
             raise _WallBudgetSpent
         if stop():
@@ -499,17 +506,17 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
     wall_s = time.perf_counter() - started
     save_checkpoint(state)
     if is_writer:
-        env_config = at_progress(env_config, float(training_progress(trainer.env_steps(state), final_steps)))
         metadata = _policy_metadata(args, env_steps=trainer.env_steps(state), wall_s=wall_s,
                                     device=str(jax.devices()[0].device_kind))
         if population:
             (run_dir / "policies").mkdir(exist_ok=True)
             for run, name in enumerate(variant_names):
                 run_metadata = {**metadata, "track": name, "run": run, "num_runs": config.num_runs}
-                trainer.export_policy(state, env_config, platform_params, run_metadata, run=run).save(
+                trainer.export_policy(state, config_of_run(state, run), platform_params, run_metadata,
+                                      run=run).save(
                     run_dir / "policies" / f"{name}.npz")
         else:
-            policy = trainer.export_policy(state, env_config, platform_params, metadata)
+            policy = trainer.export_policy(state, config_of_run(state, 0), platform_params, metadata)
             policy.save(run_dir / "policy.npz")
             evaluator.finish(trainer.env_steps(state), policy)
         logger.close()

@@ -39,6 +39,7 @@ from mjquad.task.curriculum import training_progress
 from mjquad_train import networks
 from mjquad_train.gae import bootstrap_values, compute_gae
 from mjquad_train.normalizer import RunningStats, init_stats, merge_moments, update_stats
+from mjquad_train.speed_gate import gate_update, gated_progress, initial_gate
 
 AXIS = "data"  # name of the data-parallel axis (vmap or mesh)
 
@@ -107,6 +108,16 @@ class PPOConfig:
     docs); num_envs and total_timesteps are per run"""
     updates_per_chunk: int = 10
     """updates per jitted call; logging and checkpoints happen between calls"""
+    speed_gate_success: float = 0.0
+    """success-gated speed curriculum (mjquad_train.speed_gate, ours, as in the SB3 trainer): a
+    stage of the speed limit starts only once the training episodes of the last
+    speed_gate_window updates at the current stage succeeded this often; 0: off, the steps alone
+    decide. Each run of a population has its own gate"""
+    speed_gate_window: int = 8
+    """updates in the gate's success window"""
+    speed_gate_fallback: float = 0.0
+    """with the gate: a stage whose full window succeeded less than this steps down one stage,
+    which stays the run's top stage; 0: off"""
     seed: int = 0
     """random seed"""
 
@@ -130,6 +141,10 @@ class PPOConfig:
             ("num_runs", self.num_runs >= 1, "must be at least 1"),
             ("policy_std_min", math.isfinite(self.policy_std_min) and 0.0 <= self.policy_std_min < 1.0,
              "must be in [0, 1)"),
+            ("speed_gate_success", 0.0 <= self.speed_gate_success <= 1.0, "must be in [0, 1] (0: off)"),
+            ("speed_gate_window", self.speed_gate_window >= 1, "must be at least 1"),
+            ("speed_gate_fallback", not self.speed_gate_fallback or 0.0 < self.speed_gate_fallback < self.speed_gate_success,
+             f"must be in (0, speed_gate_success = {self.speed_gate_success!r}) (0: off)"),
         )
         for name, ok, message in checks:
             if not ok:
@@ -165,6 +180,7 @@ class TrainState(NamedTuple):
     rng: jax.Array  # (2,) uint32, different per shard
     env_state: Any  # (N/S, ...) batched env State
     episodes: EpisodeTracker
+    gate: Any = None  # speed_gate.GateState with speed_gate_success, else None; identical on all shards
 
 
 class Transition(NamedTuple):
@@ -202,9 +218,14 @@ def _is_reward_term(name: str) -> bool:
 class JaxPPO:
     """A compiled PPO trainer for one config and env; see `make_train`."""
 
-    def __init__(self, config: PPOConfig, env, devices=None):
+    def __init__(self, config: PPOConfig, env, devices=None, speed_schedule=None):
         self.config = config
         self.env = env
+        # The env's speed curriculum ((start progress, v_max), ...), which the gate holds back.
+        self.speed_schedule = None if speed_schedule is None else tuple(tuple(map(float, e)) for e in speed_schedule)
+        if config.speed_gate_success and not self.speed_schedule:
+            raise ValueError(f"PPOConfig field 'speed_gate_success' = {config.speed_gate_success!r}: "
+                             "this env has no speed curriculum to gate")
         self.obs_size = int(env.observation_size)
         self.action_size = int(env.action_size)
         self.envs_per_shard = config.num_envs // config.num_shards
@@ -301,15 +322,30 @@ class JaxPPO:
             rng=env_key,
             env_state=env_state,
             episodes=episodes,
+            gate=self._initial_gate(),
         )
+
+    @property
+    def gated(self) -> bool:
+        return bool(self.config.speed_gate_success)
+
+    def _initial_gate(self):
+        if not self.gated:
+            return None
+        return initial_gate(len(self.speed_schedule), self.config.speed_gate_window, jnp)
+
+    def _progress(self, update_step, gate):
+        """The training progress the environments get (and the CLI exports with the policy,
+        mjquad.task.curriculum.training_progress): the fraction of the run's updates done, each
+        the same number of env steps, held by the speed gate where there is one."""
+        progress = training_progress(jnp.asarray(update_step).astype(jnp.float32), self.config.num_updates, jnp)
+        return progress if gate is None else gated_progress(gate, self.speed_schedule, progress, jnp)
 
     def _rollout(self, state: TrainState):
         """num_steps environment steps of all envs of the shard. Returns (state, transitions, log sums)."""
         cfg = self.config
         params, stats = state.params, state.obs_stats
-        # The fraction of the run's updates done, each the same number of env steps: the training
-        # progress the CLI exports with the policy (mjquad.task.curriculum.training_progress).
-        progress = training_progress(state.update_step.astype(jnp.float32), cfg.num_updates, jnp)
+        progress = self._progress(state.update_step, state.gate)
         policy_log_std = params["policy"]["log_std"]
 
         def step(carry, _):
@@ -465,10 +501,27 @@ class JaxPPO:
         log = {name: jax.lax.pmean(value.mean(), AXIS) for name, value in diagnostics.items()}
         log.update({name: jax.lax.psum(value, AXIS) for name, value in log_sums.items()})
         log["learning_rate"] = self.learning_rate(state.update_step * cfg.update_epochs * cfg.num_minibatches)
+        gate = self._next_gate(state, log)
         state = state._replace(
-            params=params, opt_state=opt_state, obs_stats=obs_stats, update_step=state.update_step + 1, rng=rng
+            params=params, opt_state=opt_state, obs_stats=obs_stats, update_step=state.update_step + 1, rng=rng,
+            gate=gate,
         )
+        if gate is not None:  # the limit of the next rollout
+            log["curriculum/progress"] = self._progress(state.update_step, gate)
+            log["curriculum/speed_limit_mps"] = jnp.asarray([v for _, v in self.speed_schedule])[gate.stage]
         return state, log
+
+    def _next_gate(self, state: TrainState, log: dict):
+        """The gate after this update's finished episodes of all shards (log holds their sums)."""
+        if state.gate is None:
+            return None
+        if "episode/success" not in log:
+            raise ValueError(f"PPOConfig field 'speed_gate_success' = {self.config.speed_gate_success!r}: "
+                             "this env reports no 'success' metric to gate on")
+        step_progress = training_progress((state.update_step + 1).astype(jnp.float32), self.config.num_updates, jnp)
+        cfg = self.config
+        return gate_update(state.gate, self.speed_schedule, step_progress, log["episode/success"],
+                           log["episode/count"], cfg.speed_gate_success, cfg.speed_gate_fallback, jnp)
 
     def _chunk(self, length: int):
         """The jitted chunk of `length` update slots; a chunk call does the first `num_updates`
@@ -510,7 +563,7 @@ class JaxPPO:
         state = self._init(self._broadcast(rng), self._broadcast(variants), self._broadcast(params))
         if restored is None:
             return state
-        carried = {name: restored[name] for name in ("opt_state", "obs_stats")}
+        carried = {name: restored[name] for name in ("opt_state", "obs_stats") + (("gate",) if self.gated else ())}
         carried["update_step"] = jnp.asarray(restored["update_step"], jnp.int32)
         return state._replace(**self._broadcast(carried))
 
@@ -529,13 +582,27 @@ class JaxPPO:
 
     def shard0(self, state: TrainState) -> dict:
         """Host copies of the replicated parts of the state (for checkpoints and export)."""
-        return {
+        host = {
             "params": jax.tree.map(first_shard, state.params),
             "opt_state": jax.tree.map(first_shard, state.opt_state),
             "obs_stats": jax.tree.map(first_shard, state.obs_stats),
             "update_step": first_shard(state.update_step),
             "rng": first_shard(state.rng),
         }
+        if self.gated:
+            host["gate"] = jax.tree.map(first_shard, state.gate)
+        return host
+
+    def progress(self, state: TrainState, run: int = 0) -> float:
+        """The training progress run `run`'s environments are at (held by its speed gate where
+        there is one): what its exported policy stores. Computed on the host in float64, as the
+        SB3 trainer does: a stage start held in float32 may round below the start it stands for."""
+        host = self.shard0(state)
+        progress = float(training_progress(int(np.ravel(host["update_step"])[0]), self.config.num_updates))
+        if not self.gated:
+            return progress
+        gate = jax.tree.map(lambda leaf: np.asarray(leaf[run] if self.num_runs > 1 else leaf), host["gate"])
+        return float(gated_progress(gate, self.speed_schedule, progress))
 
     def checkpoint_template(self) -> dict:
         """Shapes and dtypes of `shard0`'s result, without computing anything (checkpoint loading)."""
@@ -551,6 +618,7 @@ class JaxPPO:
                 "obs_stats": init_stats(self.obs_size),
                 "update_step": jnp.zeros((), jnp.int32),
                 "rng": jax.random.PRNGKey(0),
+                **({"gate": self._initial_gate()} if self.gated else {}),
             }
 
         template = jax.eval_shape(build)
@@ -613,10 +681,11 @@ def policy_from_params(params, obs_stats, config: PPOConfig, env_config=None, pl
     )
 
 
-def make_train(config: PPOConfig, env, devices=None) -> JaxPPO:
+def make_train(config: PPOConfig, env, devices=None, speed_schedule=None) -> JaxPPO:
     """purejaxrl-style entry point: `train = make_train(config, env); state = train(rng)`.
 
     devices: None to run all config.num_shards shards on the default device (vmap), or a list of
     config.num_shards devices (e.g. jax.devices()) to place one shard on each.
+    speed_schedule: the env's speed curriculum, which config.speed_gate_success gates.
     """
-    return JaxPPO(config, env, devices)
+    return JaxPPO(config, env, devices, speed_schedule)

@@ -18,7 +18,8 @@ def chunk_scalars(log: dict) -> dict:
     """Reduce a JAX PPO chunk log ({name: (K,)}) to scalars.
 
     Episode sums are divided by the number of episodes that ended in the chunk (NaN when none
-    ended, so the CSV keeps its columns); loss diagnostics are averaged; the learning rate is the last one.
+    ended, so the CSV keeps its columns); loss diagnostics are averaged; the learning rate and the
+    speed gate's curriculum/* are the chunk's last (with R runs, the mean of the runs' last).
     """
     scalars = {}
     count = float(np.sum(log.get("episode/count", 0.0)))
@@ -27,8 +28,8 @@ def chunk_scalars(log: dict) -> dict:
             scalars[name] = count
         elif name.startswith("episode/"):
             scalars[name] = float(np.sum(values)) / count if count > 0 else float("nan")
-        elif name == "learning_rate":
-            scalars[name] = float(np.ravel(values)[-1])  # (K,), or (R, K) with R runs: the same rate
+        elif name == "learning_rate" or name.startswith("curriculum/"):
+            scalars[name] = float(np.mean(np.asarray(values)[..., -1]))  # (K,), or (R, K) with R runs
         else:
             scalars[name] = float(np.mean(values))
     return scalars

@@ -16,13 +16,17 @@ stage change); the fallback keeps a run at the fastest limit whose success holds
 
 The gate is a function of the logged (env steps, successes, episodes) of each update, so a
 resumed run rebuilds it by replaying its progress.csv (`replay_progress_csv`).
+
+Its rules are array functions of a `GateState` (`initial_gate`, `gate_update`, `gated_progress`),
+NumPy for SB3's `SuccessGatedCurriculum` and jax.numpy inside the JAX trainer's compiled update,
+so both trainers gate alike.
 """
 
 from __future__ import annotations
 
 import csv
-from collections import deque
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -32,10 +36,70 @@ SUCCESS_COLUMN = "episode/success"
 COUNT_COLUMN = "episode/count"
 
 
+class GateState(NamedTuple):
+    """The gate of one run: its stage, the highest stage it may still reach, and the updates at
+    the current stage (a ring of the last `window` updates' finished episodes)."""
+
+    stage: Any  # () int
+    top_stage: Any  # () int, lowered by a fallback, never raised again
+    successes: Any  # (window,) successful episodes per update at the current stage
+    episodes: Any  # (window,) finished episodes per update at the current stage
+    recorded: Any  # () int, updates recorded at the current stage (the window is full at `window`)
+
+
+def initial_gate(num_stages: int, window: int, xp=np) -> GateState:
+    """The gate at the first stage, with an empty window of `window` updates."""
+    return GateState(xp.asarray(0, xp.int32), xp.asarray(num_stages - 1, xp.int32),
+                     xp.zeros(window), xp.zeros(window), xp.asarray(0, xp.int32))
+
+
+def window_full(gate: GateState):
+    """Whether the window holds `window` updates of the current stage."""
+    return gate.recorded >= gate.successes.shape[0]
+
+
+def window_success(gate: GateState, xp=np):
+    """Success rate over the window (0 where no episode finished); meaningful once window_full."""
+    episodes = gate.episodes.sum()
+    return xp.where(episodes > 0, gate.successes.sum() / xp.maximum(episodes, 1.0), 0.0)
+
+
+def gate_update(gate: GateState, schedule, step_progress, successes, episodes, min_success: float,
+                fallback_success: float, xp=np) -> GateState:
+    """Record one update's finished episodes (`successes` of `episodes`) and move the stage: one
+    stage down, for good, where a full window succeeded less than `fallback_success`; else one
+    stage up where the steps (`step_progress`) are past the current stage, the top stage allows it
+    and a full window succeeded at least `min_success`. A stage change empties the window."""
+    window = gate.successes.shape[0]
+    slot = xp.arange(window) == gate.recorded % window
+    gate = gate._replace(successes=xp.where(slot, successes, gate.successes),
+                         episodes=xp.where(slot, episodes, gate.episodes), recorded=gate.recorded + 1)
+    full, success = window_full(gate), window_success(gate, xp)
+    wanted = xp.minimum(stage_index(schedule, step_progress, xp), gate.top_stage)
+    fall = full & (gate.stage > 0) & (success < fallback_success)  # this limit loses what the one below earned
+    rise = ~fall & full & (wanted > gate.stage) & (success >= min_success)  # each stage earned at its own limit
+    changed = fall | rise
+    return GateState(
+        stage=xp.where(fall, gate.stage - 1, xp.where(rise, gate.stage + 1, gate.stage)).astype(xp.int32),
+        top_stage=xp.where(fall, gate.stage - 1, gate.top_stage).astype(xp.int32),
+        successes=xp.where(changed, 0.0, gate.successes),
+        episodes=xp.where(changed, 0.0, gate.episodes),
+        recorded=xp.where(changed, 0, gate.recorded).astype(xp.int32),
+    )
+
+
+def gated_progress(gate: GateState, schedule, step_progress, xp=np):
+    """The progress the environments get at `step_progress`: the steps' own while they are within
+    the gate's stage, else the stage's start (so v_max stays the stage's)."""
+    starts = xp.asarray([start for start, _ in schedule])
+    within = stage_index(schedule, step_progress, xp) == gate.stage
+    return xp.where(within, step_progress, starts[gate.stage])
+
+
 class SuccessGatedCurriculum:
     """The training progress the environments get, held at the current stage's start until the
     stage's recent training success reaches `min_success`, and stepped back a stage (for good)
-    where it falls below `fallback_success`."""
+    where it falls below `fallback_success` (the SB3 trainer's gate; NumPy)."""
 
     def __init__(self, schedule, min_success: float, window_updates: int,
                  fallback_success: float = 0.0):
@@ -43,9 +107,15 @@ class SuccessGatedCurriculum:
         self.schedule = tuple(tuple(entry) for entry in schedule)
         self.min_success = float(min_success)
         self.fallback_success = float(fallback_success)
-        self.stage = 0
-        self.top_stage = len(self.schedule) - 1  # lowered by a fallback, never raised again
-        self._window = deque(maxlen=int(window_updates))
+        self.state = initial_gate(len(self.schedule), int(window_updates))
+
+    @property
+    def stage(self) -> int:
+        return int(self.state.stage)
+
+    @property
+    def top_stage(self) -> int:
+        return int(self.state.top_stage)
 
     @property
     def speed_limit_mps(self) -> float:
@@ -53,34 +123,19 @@ class SuccessGatedCurriculum:
 
     def window_success(self) -> float | None:
         """Success rate over the full window of updates at the current stage (None until full)."""
-        if len(self._window) < self._window.maxlen:
-            return None
-        episodes = sum(count for _, count in self._window)
-        return sum(successes for successes, _ in self._window) / episodes if episodes else 0.0
+        return float(window_success(self.state)) if window_full(self.state) else None
 
     def update(self, step_progress: float, successes: float, episodes: float) -> float:
         """Record one update's finished episodes (`successes` of `episodes`); return the progress
-        for the next rollout: `step_progress` while the steps are within the current stage, the
-        current stage's start while a later stage waits for the gate or lies above the top stage
-        that a fallback left."""
-        self._window.append((float(successes), float(episodes)))
-        wanted = min(int(stage_index(self.schedule, step_progress)), self.top_stage)
-        success = self.window_success()
-        if success is not None and self.stage > 0 and success < self.fallback_success:
-            self.stage -= 1  # this limit loses what the one below had earned
-            self.top_stage = self.stage
-            self._window.clear()
-        elif wanted > self.stage and success is not None and success >= self.min_success:
-            self.stage += 1  # one stage at a time: each is earned at its own limit
-            self._window.clear()
+        for the next rollout (`gated_progress`)."""
+        self.state = gate_update(self.state, self.schedule, float(step_progress), float(successes),
+                                 float(episodes), self.min_success, self.fallback_success)
         return self.progress(step_progress)
 
     def progress(self, step_progress: float) -> float:
         """The progress the environments get at `step_progress` in the current stage: the steps'
         own within it, else the stage's start (so v_max stays the stage's)."""
-        if int(stage_index(self.schedule, step_progress)) == self.stage:
-            return float(step_progress)
-        return float(self.schedule[self.stage][0])
+        return float(gated_progress(self.state, self.schedule, float(step_progress)))
 
     def update_from_scalars(self, env_steps: int, total_steps: int, scalars: dict) -> float:
         """update() from one row of the trainer's scalars (episode/success is the mean over
