@@ -5,6 +5,7 @@ import csv
 
 import numpy as np
 import pytest
+import yaml
 from PIL import Image
 
 from mjquad.baselines import hover_action
@@ -136,9 +137,12 @@ def test_disabled_and_trackless_evaluators_fly_nothing(tmp_path, capsys):
 def test_cli_eval_every_writes_the_flights_of_an_sb3_run(tmp_path):
     status = train_main(["--trainer", "sb3", "--env", "MjQuad-Forest-v0", "--set", "n_envs=2", "--set", "n_steps=32",
                          "--set", "batch_size=32", "--set", "n_epochs=1", "--total-steps", "128",
-                         "--eval-every", "64", "--runs-dir", str(tmp_path), "--no-progress", "--no-tensorboard"])
+                         "--eval-every", "64", "--eval-runs", "2", "--runs-dir", str(tmp_path), "--no-progress",
+                         "--no-tensorboard"])
     assert status == 0
     run_dir, = tmp_path.iterdir()
+    assert yaml.safe_load((run_dir / "config.yaml").read_text())["run"]["eval_runs"] == 2  # a resume keeps it
+    assert (run_dir / "best_policy.npz").is_file() and (run_dir / "best_policy.json").is_file()
     # Two rollouts of 64 steps: a flight after the first, and the final one with the trained policy.
     assert sorted(p.name for p in (run_dir / "eval").iterdir()) == ["step_128", "step_64"]
     for folder in (run_dir / "eval").iterdir():
@@ -147,6 +151,7 @@ def test_cli_eval_every_writes_the_flights_of_an_sb3_run(tmp_path):
         assert (folder / "trajectory.png").stat().st_size > 10_000
     logged = [row for row in read_csv(run_dir / "progress.csv") if row.get("eval/return")]
     assert sorted(int(row["env_steps"]) for row in logged) == [64, 128]
+    assert all(0.0 <= float(row["eval/success_rate"]) <= 1.0 for row in logged)
     # The exported policy carries the task config and the platform it was trained with.
     policy = Policy.load(run_dir / "policy.npz")
     assert policy.env_config["physics_substeps"] == 2
@@ -174,3 +179,47 @@ def test_cli_eval_every_writes_the_flights_of_a_jax_run(tmp_path):
     assert sorted(p.name for p in (run_dir / "eval").iterdir()) == ["step_32", "step_64"]
     logged = [row for row in read_csv(run_dir / "progress.csv") if row.get("eval/return")]
     assert sorted(int(row["env_steps"]) for row in logged) == [32, 64]
+
+
+def test_selection_ranks_success_then_mean_flight_time():
+    from mjquad_train.periodic_eval import selection_key
+
+    def scalars(rate, mean_s):
+        return {"eval/success": 1.0, "eval/flight_time_s": 1.0, "eval/success_rate": rate, "eval/mean_flight_time_s": mean_s}
+
+    ranked = sorted([scalars(0.5, 4.0), scalars(1.0, 7.0), scalars(0.0, float("nan")), scalars(1.0, 6.5)],
+                    key=selection_key, reverse=True)
+    assert [(s["eval/success_rate"], s["eval/mean_flight_time_s"]) for s in ranked[:3]] == [(1.0, 6.5), (1.0, 7.0), (0.5, 4.0)]
+    # One run per evaluation: its own success and flight time rank it.
+    assert selection_key({"eval/success": 1.0, "eval/flight_time_s": 5.0}) == (1.0, -5.0)
+
+
+def test_several_runs_per_evaluation_keep_the_best_policy(tmp_path):
+    import json
+    from pathlib import Path
+
+    from mjquad.evaluation.evaluate import evaluate
+    from mjquad_train.periodic_eval import SELECTION_SEED
+
+    shipped = Path(__file__).resolve().parents[1] / "policies" / "forest_0.npz"
+    flying, falling = Policy.load(shipped), constant_policy(FALL_ACTION)
+    logger = RunLogger(tmp_path, tensorboard=False)
+    evaluator = PeriodicEvaluator(tmp_path, "MjQuad-Forest-v0", every_steps=100, final_steps=300, logger=logger,
+                                  background=False, runs=3)
+    assert evaluator.maybe_evaluate(100, lambda: falling)
+    assert json.loads((tmp_path / "best_policy.json").read_text())["env_steps"] == 100  # the only one yet
+    assert evaluator.maybe_evaluate(200, lambda: flying)
+    episodes = evaluator.finish(300, falling)
+    logger.close()
+    reference = evaluate(shipped.as_posix(), "forest_0", runs=3, seed=SELECTION_SEED).summary
+    scalars = episodes[1].scalars
+    assert scalars["eval/success_rate"] == reference.success_rate == 1.0
+    assert scalars["eval/mean_flight_time_s"] == pytest.approx(reference.mean_time_s)
+    assert scalars["eval/best_flight_time_s"] == pytest.approx(reference.best_time_s)
+    assert episodes[0].scalars["eval/success_rate"] == episodes[2].scalars["eval/success_rate"] == 0.0
+    record = json.loads((tmp_path / "best_policy.json").read_text())
+    assert record["env_steps"] == 200 and record["runs"] == 3 and record["seed"] == SELECTION_SEED
+    best = Policy.load(tmp_path / "best_policy.npz")
+    np.testing.assert_array_equal(best.layers[0][0], flying.layers[0][0])
+    with pytest.raises(ValueError, match="--eval-runs: expected >= 1 runs, got 0"):
+        PeriodicEvaluator(tmp_path, "MjQuad-Forest-v0", 100, 300, runs=0)

@@ -93,6 +93,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "track start, written to RUN_DIR/eval/step_<N>/ and logged as eval/*), plus one at "
                              f"the end; 0: none (default: {EVAL_EVERY_DEFAULT['jax']:,} for jax, "
                              f"{EVAL_EVERY_DEFAULT['sb3']:,} for sb3; a resume keeps the run's)")
+    parser.add_argument("--eval-runs", type=int, metavar="K",
+                        help="runs per evaluation: K > 1 flies K at once (seeds 10,000 + i, not those of "
+                             "`mjquad eval`) and logs eval/success_rate; RUN_DIR/best_policy.npz keeps the "
+                             "best policy flown, by success rate, then mean flight time (default: 1; a resume keeps the run's)")
     parser.add_argument("--export-every", type=int, metavar="STEPS",
                         help="environment steps between policy snapshots, RUN_DIR/policies/step_<N>.npz (a "
                              "population: <track>.step_<N>.npz), e.g. one per speed-curriculum stage; 0: none "
@@ -279,17 +283,19 @@ def _command_line(args) -> list:
 
 
 def _resolve_run_settings(args, saved_run: dict) -> None:
-    """--checkpoint-every, --eval-every, --export-every: given, else the resumed run's, else the default."""
+    """--checkpoint-every, --eval-every, --eval-runs, --export-every: given, else the resumed run's,
+    else the default."""
     defaults = {"checkpoint_every": CHECKPOINT_EVERY_DEFAULT, "eval_every": EVAL_EVERY_DEFAULT[args.trainer],
-                "export_every": 0}
+                "eval_runs": 1, "export_every": 0}
     for name in RUN_SETTINGS:
         if getattr(args, name) is None:
             setattr(args, name, saved_run.get(name, defaults[name]))
         value = getattr(args, name)
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
             raise ConfigError(f"--{name.replace('_', '-')} must be >= 0, got {value!r}")
-    if args.checkpoint_every == 0:
-        raise ConfigError("--checkpoint-every must be > 0, got 0")
+    for name in ("checkpoint_every", "eval_runs"):
+        if getattr(args, name) == 0:
+            raise ConfigError(f"--{name.replace('_', '-')} must be > 0, got 0")
 
 
 def _check_env(args) -> None:
@@ -329,7 +335,7 @@ def _evaluator(args, run_dir: Path, logger, final_steps: int, start_steps: int, 
     every = EVAL_EVERY_DEFAULT[args.trainer] if args.eval_every is None else args.eval_every
     tracks = args.env_kwargs.get("tracks")
     return PeriodicEvaluator(run_dir, args.env, every if enabled else 0, final_steps, logger, start_steps,
-                             track=tracks[0] if tracks else None)
+                             track=tracks[0] if tracks else None, runs=args.eval_runs)
 
 
 def run(args) -> int:

@@ -12,6 +12,15 @@ and logs eval/return, eval/success, eval/flight_time_s (NaN unless the track was
 eval/episode_steps, eval/waypoints_passed, eval/mean_speed_mps and eval/min_clearance_m through
 the run's RunLogger at step N.
 
+With `runs` > 1 (`mjquad train --eval-runs K`) each evaluation flies K runs at once instead, seeded
+SELECTION_SEED + i (disjoint from the seeds 0, 1, ... that `mjquad eval` and `compare` fly, so a
+snapshot chosen on these flights is not chosen on the runs that report it); the files and the
+per-episode scalars are run 0's, and eval/success_rate, eval/best_flight_time_s and
+eval/mean_flight_time_s summarize the K. Either way the evaluator keeps the best policy it has
+flown, by success rate and then mean flight time, as <run_dir>/best_policy.npz with
+best_policy.json (its env steps and figures): the snapshot to ship where training goes on past
+the best one.
+
 The flights run on one worker thread, so a GPU trainer keeps training while the CPU flies; at most
 one flight is in flight, a due evaluation waits for the previous one. Their scalars are logged
 by the training thread when they are collected (rows may follow later training rows).
@@ -20,6 +29,8 @@ by the training thread when they are collected (rows may follow later training r
 from __future__ import annotations
 
 import copy
+import json
+import shutil
 import sys
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -32,6 +43,10 @@ from mjquad_train.envs import TOY_ENV_ID
 
 # Outcomes (mjquad.evaluation.rollout.OUTCOMES) that end an episode by truncation, not termination.
 TRUNCATING_OUTCOMES = ("timeout", "stopped")
+# First seed of the flights of an evaluation of several runs (see the module docs).
+SELECTION_SEED = 10_000
+BEST_POLICY_FILE = "best_policy.npz"
+BEST_RECORD_FILE = "best_policy.json"
 
 
 def evaluation_track(env_id: str) -> str | None:
@@ -111,11 +126,21 @@ class EvaluationEpisode:
 
 
 def _episode_scalars(log) -> dict:
-    from mjquad.evaluation.metrics import run_results
+    """Run 0's scalars and, for a log of several runs, their summary."""
+    from mjquad.evaluation.metrics import run_results, summarize
 
-    result = run_results(log)[0]
+    results = run_results(log)
+    result = results[0]
     end = int(log.end_step[0])
-    return {
+    summary = {}
+    if len(results) > 1:
+        overall = summarize(results, "", "", SELECTION_SEED)
+        summary = {
+            "eval/success_rate": overall.success_rate,
+            "eval/best_flight_time_s": float("nan") if overall.best_time_s is None else overall.best_time_s,
+            "eval/mean_flight_time_s": float("nan") if overall.mean_time_s is None else overall.mean_time_s,
+        }
+    return {**summary,
         "eval/return": float(np.sum(log.reward[0, :end])),
         "eval/success": float(result.success),
         "eval/flight_time_s": float("nan") if result.flight_time_s is None else result.flight_time_s,
@@ -126,30 +151,43 @@ def _episode_scalars(log) -> dict:
     }
 
 
+def selection_key(scalars: dict) -> tuple:
+    """How evaluations rank (higher is better): success rate, then the shorter mean flight time."""
+    success = scalars.get("eval/success_rate", scalars["eval/success"])
+    time_s = scalars.get("eval/mean_flight_time_s", scalars["eval/flight_time_s"])
+    return (success, -time_s if np.isfinite(time_s) else -np.inf)
+
+
 class EpisodeFlier:
     """Flies evaluation episodes of policies on one track; keeps its CPU environment between
     flights (rebuilt only when a policy asks for another task config or platform)."""
 
-    def __init__(self, track: str, seed: int = 0):
+    def __init__(self, track: str, seed: int = 0, runs: int = 1):
         from mjquad.world.tracks import load_track
 
+        if runs < 1:
+            raise ValueError(f"--eval-runs: expected >= 1 runs, got {runs}")
         self.track_name = track
         self.track = load_track(track)
-        self.seed = int(seed)
+        self.runs = int(runs)
+        self.seed = int(seed) if runs == 1 else SELECTION_SEED
         self._env = None
         self._env_setup = None
 
     def _env_for(self, task_config, platform):
-        from mjquad.backends.mujoco_cpu import MjQuadEnv
+        from mjquad.backends.mujoco_cpu import MjQuadEnv, MjQuadVectorEnv
 
         if self._env is None or (task_config, platform) != self._env_setup:
             self.close()
-            self._env = MjQuadEnv([self.track_name], task_config, platform=platform)
+            if self.runs == 1:
+                self._env = MjQuadEnv([self.track_name], task_config, platform=platform)
+            else:  # one thread: the flights share the CPU with training
+                self._env = MjQuadVectorEnv([self.track_name], self.runs, task_config, nthread=1, platform=platform)
             self._env_setup = (task_config, platform)
         return self._env
 
     def fly(self, policy, env_steps: int, folder) -> EvaluationEpisode:
-        """Fly one episode of `policy` (mjquad.policy.Policy) and write its files into `folder`."""
+        """Fly `runs` episodes of `policy` (mjquad.policy.Policy) and write run 0's files into `folder`."""
         from mjquad.evaluation.pilots import PolicyPilot, evaluation_config, pilot_platform
         from mjquad.evaluation.plots import flight_figure
         from mjquad.evaluation.rollout import fly
@@ -181,10 +219,12 @@ class PeriodicEvaluator:
     """
 
     def __init__(self, run_dir, env_id: str, every_steps: int, final_steps: int, logger=None,
-                 start_steps: int = 0, seed: int = 0, background: bool = True, track: str | None = None):
+                 start_steps: int = 0, seed: int = 0, background: bool = True, track: str | None = None,
+                 runs: int = 1):
         if every_steps < 0:
             raise ValueError(f"--eval-every: expected >= 0 env steps, got {every_steps}")
-        self.eval_dir = Path(run_dir) / "eval"
+        self.run_dir = Path(run_dir)
+        self.eval_dir = self.run_dir / "eval"
         self.every_steps = int(every_steps)
         self.final_steps = int(final_steps)
         self.logger = logger
@@ -193,7 +233,7 @@ class PeriodicEvaluator:
             print(f"mjquad train: note: no evaluation flights for '{env_id}' (it has no track to fly)",
                   file=sys.stderr)
         self.enabled = self.track is not None
-        self._flier = EpisodeFlier(self.track, seed) if self.enabled else None
+        self._flier = EpisodeFlier(self.track, seed, runs) if self.enabled else None
         self._executor = ThreadPoolExecutor(max_workers=1) if (self.enabled and background) else None
         self._pending: list[Future] = []
         self._last_steps = int(start_steps)
@@ -246,6 +286,17 @@ class PeriodicEvaluator:
         self.episodes.append(episode)
         if self.logger is not None:
             self.logger.write(episode.env_steps, episode.scalars)
+        best = self.best()
+        if best is None or selection_key(episode.scalars) > selection_key(best["scalars"]):
+            shutil.copyfile(episode.folder / "policy.npz", self.run_dir / BEST_POLICY_FILE)
+            record = {"env_steps": episode.env_steps, "runs": self._flier.runs, "seed": self._flier.seed,
+                      "scalars": episode.scalars}
+            (self.run_dir / BEST_RECORD_FILE).write_text(json.dumps(record, indent=1) + "\n")
+
+    def best(self) -> dict | None:
+        """The record of the best policy flown in this run so far (a resumed run's too), or None."""
+        path = self.run_dir / BEST_RECORD_FILE
+        return json.loads(path.read_text()) if path.is_file() else None
 
     def close(self) -> None:
         if self._executor is not None:

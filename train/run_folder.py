@@ -25,7 +25,7 @@ LOCK_FILE = "train.lock"
 CONFIG_FILE = "config.yaml"
 PROGRESS_FILE = "progress.csv"
 # Options of `mjquad train` that are part of a run: stored in config.yaml, restored by --resume.
-RUN_SETTINGS = ("checkpoint_every", "eval_every", "export_every")
+RUN_SETTINGS = ("checkpoint_every", "eval_every", "eval_runs", "export_every")
 
 
 class RunFolderError(ValueError):
