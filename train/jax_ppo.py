@@ -518,8 +518,8 @@ class JaxPPO:
         if "episode/success" not in log:
             raise ValueError(f"PPOConfig field 'speed_gate_success' = {self.config.speed_gate_success!r}: "
                              "this env reports no 'success' metric to gate on")
-        step_progress = training_progress((state.update_step + 1).astype(jnp.float32), self.config.num_updates, jnp)
         cfg = self.config
+        step_progress = training_progress((state.update_step + 1).astype(jnp.float32), cfg.num_updates, jnp)
         return gate_update(state.gate, self.speed_schedule, step_progress, log["episode/success"],
                            log["episode/count"], cfg.speed_gate_success, cfg.speed_gate_fallback, jnp)
 
