@@ -272,7 +272,7 @@ def test_sb3_resume_falls_back_to_the_previous_checkpoint_and_keeps_the_run_sett
     import yaml
 
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
-    assert saved["run"] == {"checkpoint_every": 16, "eval_every": 0, "export_every": 32}
+    assert saved["run"] == {"checkpoint_every": 16, "eval_every": 0, "eval_runs": 1, "export_every": 32}
     assert saved["command"] == ["mjquad", "train", *SB3_TINY, "--total-steps", "48", "--checkpoint-every", "16",
                                 "--export-every", "32", "--runs-dir", str(tmp_path / "runs")]
     assert saved["resumed"] == [["mjquad", "train", "--resume", str(run_dir), "--total-steps", "80", "--no-progress",

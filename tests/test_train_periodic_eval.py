@@ -207,7 +207,8 @@ def test_several_runs_per_evaluation_keep_the_best_policy(tmp_path):
     evaluator = PeriodicEvaluator(tmp_path, "MjQuad-Forest-v0", every_steps=100, final_steps=300, logger=logger,
                                   background=False, runs=3)
     assert evaluator.maybe_evaluate(100, lambda: falling)
-    assert json.loads((tmp_path / "best_policy.json").read_text())["env_steps"] == 100  # the only one yet
+    first = json.loads((tmp_path / "best_policy.json").read_text())  # strict JSON: no NaN
+    assert first["env_steps"] == 100 and first["scalars"]["eval/mean_flight_time_s"] is None  # the only one yet
     assert evaluator.maybe_evaluate(200, lambda: flying)
     episodes = evaluator.finish(300, falling)
     logger.close()

@@ -155,7 +155,8 @@ def selection_key(scalars: dict) -> tuple:
     """How evaluations rank (higher is better): success rate, then the shorter mean flight time."""
     success = scalars.get("eval/success_rate", scalars["eval/success"])
     time_s = scalars.get("eval/mean_flight_time_s", scalars["eval/flight_time_s"])
-    return (success, -time_s if np.isfinite(time_s) else -np.inf)
+    finished = time_s is not None and np.isfinite(time_s)  # best_policy.json stores NaN as null
+    return (success, -time_s if finished else -np.inf)
 
 
 class EpisodeFlier:
@@ -289,9 +290,10 @@ class PeriodicEvaluator:
         best = self.best()
         if best is None or selection_key(episode.scalars) > selection_key(best["scalars"]):
             shutil.copyfile(episode.folder / "policy.npz", self.run_dir / BEST_POLICY_FILE)
+            scalars = {name: value if np.isfinite(value) else None for name, value in episode.scalars.items()}
             record = {"env_steps": episode.env_steps, "runs": self._flier.runs, "seed": self._flier.seed,
-                      "scalars": episode.scalars}
-            (self.run_dir / BEST_RECORD_FILE).write_text(json.dumps(record, indent=1) + "\n")
+                      "scalars": scalars}
+            (self.run_dir / BEST_RECORD_FILE).write_text(json.dumps(record, indent=1, allow_nan=False) + "\n")
 
     def best(self) -> dict | None:
         """The record of the best policy flown in this run so far (a resumed run's too), or None."""
