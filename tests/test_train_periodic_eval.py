@@ -2,6 +2,7 @@
 and `mjquad train --eval-every` writing them for SB3 PPO on the forest task."""
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -143,6 +144,11 @@ def test_cli_eval_every_writes_the_flights_of_an_sb3_run(tmp_path):
     run_dir, = tmp_path.iterdir()
     assert yaml.safe_load((run_dir / "config.yaml").read_text())["run"]["eval_runs"] == 2  # a resume keeps it
     assert (run_dir / "best_policy.npz").is_file() and (run_dir / "best_policy.json").is_file()
+    # The kept policy records its run like the snapshots do, so that it can ship as it is.
+    best = Policy.load(run_dir / "best_policy.npz").metadata
+    assert best["env_id"] == "MjQuad-Forest-v0" and best["trainer"] == "sb3_ppo"
+    assert best["env_steps"] == json.loads((run_dir / "best_policy.json").read_text())["env_steps"]
+    assert "--eval-runs 2" in best["command"]
     # Two rollouts of 64 steps: a flight after the first, and the final one with the trained policy.
     assert sorted(p.name for p in (run_dir / "eval").iterdir()) == ["step_128", "step_64"]
     for folder in (run_dir / "eval").iterdir():
@@ -195,7 +201,6 @@ def test_selection_ranks_success_then_mean_flight_time():
 
 
 def test_several_runs_per_evaluation_keep_the_best_policy(tmp_path):
-    import json
     from pathlib import Path
 
     from mjquad.evaluation.evaluate import evaluate

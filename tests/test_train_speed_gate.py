@@ -147,6 +147,56 @@ def test_sb3_training_holds_the_limit_while_episodes_fail_and_resumes_held(tmp_p
     assert Policy.load(run_dir / "policy.npz").env_config["training_progress"] == 0.0
 
 
+def test_the_checkpoint_keeps_the_gate_so_a_resume_with_more_steps_does_not_rebuild_another(tmp_path, capsys):
+    """The steps' own progress of each logged update depends on the total of its time: replayed
+    against a longer total, a log can give a lower stage than the run had (forest_3 resumed from
+    9M to 10.5M steps replayed to 5 m/s where it had trained at 10). So the checkpoint stores the
+    gate, and a checkpoint without it is replayed, with a note saying so."""
+    import json
+
+    gate = ["--set", "speed_gate_success=0.3", "--set", "speed_gate_window=2"]
+    assert _train(tmp_path, *gate, "--total-steps", "64") == 0
+    (run_dir,) = tmp_path.iterdir()
+    saved = run_dir / "checkpoints" / "sb3_000000000064" / "speed_gate.json"
+    state = json.loads(saved.read_text())
+    # Four updates of 16 steps, none finishing forest_1: stage 0, a full window of the last two.
+    assert state == {"stage": 0, "top_stage": 3, "recorded": 4, "successes": [0.0, 0.0],
+                     "episodes": state["episodes"]}
+    # As if the run had earned 10 m/s (stage 1) by then: the resume goes on from there.
+    saved.write_text(json.dumps({**state, "stage": 1, "recorded": 0, "episodes": [0.0, 0.0]}))
+    assert _train(tmp_path, *gate, "--total-steps", "96", "--resume", str(run_dir)) == 0
+    with open(run_dir / "progress.csv", newline="") as log:
+        limits = [float(row["curriculum/speed_limit_mps"]) for row in csv.DictReader(log)]
+    assert limits == [5.0] * 4 + [10.0] * 2
+    assert "speed gate" not in capsys.readouterr().err
+    # Without the file (a checkpoint from before it existed) the log is replayed: 5 m/s.
+    (run_dir / "checkpoints" / "sb3_000000000096" / "speed_gate.json").unlink()
+    assert _train(tmp_path, *gate, "--total-steps", "112", "--resume", str(run_dir)) == 0
+    with open(run_dir / "progress.csv", newline="") as log:
+        limits = [float(row["curriculum/speed_limit_mps"]) for row in csv.DictReader(log)]
+    assert limits == [5.0] * 4 + [10.0] * 2 + [5.0]
+    assert ("speed_gate.json is missing (a checkpoint from before the gate was stored): rebuilding the "
+            "speed gate from progress.csv against --total-steps 112") in capsys.readouterr().err
+
+
+def test_a_damaged_gate_file_is_named_with_its_field(tmp_path):
+    gate = SuccessGatedCurriculum(SCHEDULE, 0.3, 2)
+    gate.update(0.1, 3, 10)
+    gate.save(tmp_path / "speed_gate.json")
+    restored = SuccessGatedCurriculum(SCHEDULE, 0.3, 2)
+    assert restored.restore(tmp_path / "speed_gate.json", 0.1) == pytest.approx(0.1)
+    assert restored.state.recorded == 1 and list(restored.state.successes) == [3.0, 0.0]
+    for text, message in (("{", r"not a speed gate file \(JSONDecodeError"),
+                          ('{"stage": 0}', r"not a speed gate file \(KeyError: 'top_stage'\)"),
+                          ('{"stage": 5, "top_stage": 2, "recorded": 0, "successes": [0, 0], "episodes": [0, 0]}',
+                           r"field 'stage' = 5 is not a stage of the 3-stage speed schedule"),
+                          ('{"stage": 0, "top_stage": 2, "recorded": 0, "successes": [0], "episodes": [0, 0]}',
+                           r"field 'successes' = \[0\] is not a list of speed_gate_window = 2 numbers")):
+        (tmp_path / "bad.json").write_text(text)
+        with pytest.raises(ValueError, match=r"bad\.json: " + message):
+            restored.restore(tmp_path / "bad.json", 0.1)
+
+
 def test_a_checkpoint_written_before_the_gate_existed_still_resumes(tmp_path):
     """Its config file lacks the speed_gate fields; they had their default (off) then."""
     import json

@@ -326,7 +326,7 @@ def _policy_metadata(args, **fields) -> dict:
     the --tracks names (evaluation warns on another track), the command, plus `fields`."""
     tracks = args.env_kwargs.get("tracks")
     names = {"tracks": [Path(str(name)).stem for name in tracks]} if tracks else {}
-    return {"env_id": args.env, **names, **fields, "command": " ".join(sys.argv)}
+    return {"env_id": args.env, **names, **fields, "command": " ".join(_command_line(args))}
 
 
 def _evaluator(args, run_dir: Path, logger, final_steps: int, start_steps: int, enabled: bool = True):
@@ -489,8 +489,8 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
             else:
                 snapshots.save(env_steps, trainer.export_policy(state, config_of_run(state, 0), platform_params,
                                                                 snapshot_metadata))
-        evaluator.maybe_evaluate(env_steps, lambda: trainer.export_policy(state, config_of_run(state, 0),
-                                                                          platform_params))
+        evaluator.maybe_evaluate(env_steps, lambda: trainer.export_policy(
+            state, config_of_run(state, 0), platform_params, _policy_metadata(args, env_steps=env_steps)))
         if args.max_wall_s is not None and now - started > args.max_wall_s:
             raise _WallBudgetSpent
         if stop():
@@ -545,6 +545,26 @@ def _speed_gate(config, env_config: dict, follows_progress: bool):
                                   config.speed_gate_window, config.speed_gate_fallback)
 
 
+def _restored_gate(gate, checkpoints, run_dir: Path, env_steps: int, total_steps: int) -> float:
+    """Set `gate` to its state at the resumed checkpoint; returns the progress for the next rollout.
+    A checkpoint written before the gate was stored in it has the gate rebuilt from progress.csv,
+    as though the whole log had been trained towards `total_steps` (exact where that is unchanged)."""
+    from mjquad.task.curriculum import training_progress
+    from mjquad_train.checkpoint import CheckpointError
+    from mjquad_train.speed_gate import GATE_FILE
+
+    saved = checkpoints.folder_of(env_steps) / GATE_FILE
+    if not saved.is_file():
+        print(f"mjquad train: note: {saved} is missing (a checkpoint from before the gate was stored): "
+              f"rebuilding the speed gate from progress.csv against --total-steps {total_steps}",
+              file=sys.stderr)
+        return gate.replay_progress_csv(run_dir / "progress.csv", total_steps, env_steps)
+    try:
+        return gate.restore(saved, float(training_progress(env_steps, total_steps)))
+    except ValueError as error:
+        raise CheckpointError(str(error)) from None
+
+
 def _run_sb3(args, config, run_dir: Path, stop) -> int:
     from mjquad.task.curriculum import training_progress
     from mjquad_train.envs import at_progress, env_descriptions, make_vec_env
@@ -576,7 +596,7 @@ def _run_sb3(args, config, run_dir: Path, stop) -> int:
     snapshots = _Snapshots(run_dir / "policies", args.export_every, model.num_timesteps)
     gate = _speed_gate(config, env_config, follows_progress)
     if gate is not None and model.num_timesteps > 0:  # a resume: the gate as it was at the checkpoint
-        progress = gate.replay_progress_csv(run_dir / "progress.csv", config.total_timesteps, model.num_timesteps)
+        progress = _restored_gate(gate, checkpoints, run_dir, model.num_timesteps, config.total_timesteps)
         venv.env_method("set_training_progress", progress)
 
     def on_update(env_steps, scalars):
@@ -590,15 +610,17 @@ def _run_sb3(args, config, run_dir: Path, stop) -> int:
         logger.write(env_steps, scalars)
         _show_progress(bar, env_steps, scalars)
         exported_config = at_progress(env_config, progress)
-        evaluator.maybe_evaluate(env_steps, lambda: export_sb3_policy(model, exported_config, platform_params))
+        # With the run's metadata: a flight's policy may be kept as best_policy.npz and shipped.
+        evaluator.maybe_evaluate(env_steps, lambda: export_sb3_policy(
+            model, exported_config, platform_params, metadata=_policy_metadata(args, env_steps=env_steps)))
         if snapshots.due(env_steps):
             snapshots.save(env_steps, export_sb3_policy(model, exported_config, platform_params,
                                                         metadata=_policy_metadata(args, env_steps=env_steps)))
 
     started = time.perf_counter()
-    train_sb3(model, config, on_update, lambda m: checkpoints.save(m, config), args.checkpoint_every, stop)
+    train_sb3(model, config, on_update, lambda m: checkpoints.save(m, config, gate), args.checkpoint_every, stop)
     wall_s = time.perf_counter() - started
-    checkpoints.save(model, config)
+    checkpoints.save(model, config, gate)
     if stop():
         return _stopped(stop, run_dir, model.num_timesteps, logger, bar)
     metadata = _policy_metadata(args, wall_s=wall_s, device=config.device)

@@ -28,6 +28,7 @@ from torch import nn
 from mjquad.fileio import atomic_write, atomic_write_text
 from mjquad.policy import Policy
 from mjquad_train.checkpoint import CheckpointError
+from mjquad_train.speed_gate import GATE_FILE
 
 ACTIVATION_MODULES = {"relu": nn.ReLU, "tanh": nn.Tanh}
 # Metrics reported at the last step of an episode rather than summed over it.
@@ -210,9 +211,13 @@ CONFIG_FILE = "sb3_config.json"
 _FOLDER_NAME = re.compile(r"^sb3_(\d+)$")
 
 
-def save_sb3_checkpoint(folder, model: PPO, config: SB3Config) -> Path:
-    """Model (with optimizer), VecNormalize statistics and config, each file written atomically."""
+def save_sb3_checkpoint(folder, model: PPO, config: SB3Config, gate=None) -> Path:
+    """Model (with optimizer), VecNormalize statistics, config and the speed gate (a
+    SuccessGatedCurriculum, or None), each file written atomically."""
     folder = Path(folder)
+    if gate is not None:
+        folder.mkdir(parents=True, exist_ok=True)
+        gate.save(folder / GATE_FILE)
     normalizer = _find_vec_normalize(model.get_env())
     if normalizer is not None:
         with atomic_write(folder / NORMALIZER_FILE, "wb") as stream:
@@ -275,8 +280,12 @@ class SB3CheckpointFolder:
         found = [(int(m.group(1)), p) for p in self.folder.iterdir() if (m := _FOLDER_NAME.match(p.name))]
         return [p for _, p in sorted(found)]
 
-    def save(self, model: PPO, config: SB3Config) -> Path:
-        path = save_sb3_checkpoint(self.folder / f"sb3_{model.num_timesteps:012d}", model, config)
+    def folder_of(self, env_steps: int) -> Path:
+        """The checkpoint folder of `env_steps`."""
+        return self.folder / f"sb3_{int(env_steps):012d}"
+
+    def save(self, model: PPO, config: SB3Config, gate=None) -> Path:
+        path = save_sb3_checkpoint(self.folder_of(model.num_timesteps), model, config, gate)
         for old in self.all()[: -self.keep]:
             shutil.rmtree(old, ignore_errors=True)
         return path

@@ -14,8 +14,11 @@ left for the one below, which becomes the run's top stage for good. Trained on a
 gated forest_3 run lost the turn it had learned (training success 0.17-0.21 against 0.3 at the
 stage change); the fallback keeps a run at the fastest limit whose success holds.
 
-The gate is a function of the logged (env steps, successes, episodes) of each update, so a
-resumed run rebuilds it by replaying its progress.csv (`replay_progress_csv`).
+An SB3 checkpoint stores the gate as it was (`GATE_FILE`, `save`/`restore`), so a resume that
+changes --total-steps keeps it: the steps' own progress of each logged update depends on the
+total the run had then. A checkpoint written before that file existed has the gate rebuilt by
+replaying its progress.csv (`replay_progress_csv`) against the current total, which gives the
+same gate only where the total is unchanged. (The JAX trainer keeps the gate in its TrainState.)
 
 Its rules are array functions of a `GateState` (`initial_gate`, `gate_update`, `gated_progress`),
 NumPy for SB3's `SuccessGatedCurriculum` and jax.numpy inside the JAX trainer's compiled update,
@@ -25,15 +28,18 @@ so both trainers gate alike.
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from mjquad.fileio import atomic_write_text
 from mjquad.task.curriculum import stage_index, training_progress
 
 SUCCESS_COLUMN = "episode/success"
 COUNT_COLUMN = "episode/count"
+GATE_FILE = "speed_gate.json"  # the gate of an SB3 checkpoint, beside its model
 
 
 class GateState(NamedTuple):
@@ -144,6 +150,36 @@ class SuccessGatedCurriculum:
         success = scalars.get(SUCCESS_COLUMN)
         successes = float(success) * episodes if episodes and success is not None and np.isfinite(success) else 0.0
         return self.update(float(training_progress(env_steps, total_steps)), successes, episodes)
+
+    def save(self, path) -> None:
+        """Write the gate (stage, top stage, window) as JSON to `path`, atomically."""
+        state = {"stage": self.stage, "top_stage": self.top_stage, "recorded": int(self.state.recorded),
+                 "successes": [float(x) for x in self.state.successes],
+                 "episodes": [float(x) for x in self.state.episodes]}
+        atomic_write_text(path, json.dumps(state, indent=1) + "\n")
+
+    def restore(self, path, step_progress: float) -> float:
+        """The gate `save` wrote to `path`; returns the progress for the next rollout at
+        `step_progress`. Raises ValueError naming the file and the field that does not fit."""
+        try:
+            state = json.loads(Path(path).read_text())
+            fields = {name: state[name] for name in GateState._fields}
+        except (OSError, ValueError, TypeError, KeyError) as error:
+            raise ValueError(f"{path}: not a speed gate file ({type(error).__name__}: {error})") from None
+        window = self.state.successes.shape[0]
+        for name in ("successes", "episodes"):
+            if not isinstance(fields[name], list) or len(fields[name]) != window:
+                raise ValueError(f"{path}: field '{name}' = {fields[name]!r} is not a list of "
+                                 f"speed_gate_window = {window} numbers")
+        stages = len(self.schedule)
+        for name in ("stage", "top_stage"):
+            if not isinstance(fields[name], int) or not 0 <= fields[name] < stages:
+                raise ValueError(f"{path}: field '{name}' = {fields[name]!r} is not a stage of the "
+                                 f"{stages}-stage speed schedule")
+        self.state = GateState(np.asarray(fields["stage"], np.int32), np.asarray(fields["top_stage"], np.int32),
+                               np.asarray(fields["successes"], float), np.asarray(fields["episodes"], float),
+                               np.asarray(int(fields["recorded"]), np.int32))
+        return self.progress(step_progress)
 
     def replay_progress_csv(self, path, total_steps: int, until_steps: int) -> float:
         """Rebuild the gate from a run's progress.csv rows up to `until_steps` (the checkpoint a
