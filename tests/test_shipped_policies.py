@@ -12,7 +12,7 @@ from mjquad.paths import policies_dir
 FAMILY_TRACKS = ("forest_0", "office_0", "racing_0", "obstacle_course_0")
 # Mean speed (m/s) of the shipped policies over the 30 runs of the test below;
 # a change that slows a policy by more than 10 % fails below. Raise these when faster ones ship.
-SHIPPED_MEAN_SPEED_MPS = {"forest_0": 13.83}  # measured over these 30 runs (13.835)
+SHIPPED_MEAN_SPEED_MPS = {"forest_0": 17.02}  # measured over these 30 runs (17.016)
 # forest_0.randomized.npz under its training randomization, `mjquad eval --runs 30` when it shipped.
 RANDOMIZED_FOREST_0_MEAN_SPEED_MPS = 13.74
 

@@ -108,17 +108,22 @@ def test_each_run_of_a_population_has_its_own_speed_gate():
     assert not np.array_equal(log["curriculum/progress"][0], log["curriculum/progress"][1])
 
 
+def _train_tiny_population(tracks, runs_dir) -> int:
+    from mjquad_train.cli import main
+
+    return main(["--trainer", "jax", "--env", "MjQuad-Forest-v0", "--tracks", *tracks,
+                 "--env-set", "observation=privileged", "--set", f"num_runs={len(tracks)}", "--set", "num_envs=8",
+                 "--set", "num_steps=4", "--set", "num_minibatches=2", "--set", "update_epochs=1",
+                 "--set", "policy_hidden=[8,8]", "--set", "value_hidden=[8,8]", "--set", "updates_per_chunk=1",
+                 "--total-steps", "32", "--eval-every", "0", "--no-tensorboard", "--no-progress",
+                 "--runs-dir", str(runs_dir)])
+
+
 def test_cli_population_on_mjx_writes_one_policy_per_track(tmp_path):
     from mjquad.policy import Policy
     from mjquad.task.observation import observation_size
-    from mjquad_train.cli import main
 
-    status = main(["--trainer", "jax", "--env", "MjQuad-Forest-v0", "--tracks", "forest_0", "forest_1",
-                   "--env-set", "observation=privileged", "--set", "num_runs=2", "--set", "num_envs=8",
-                   "--set", "num_steps=4", "--set", "num_minibatches=2", "--set", "update_epochs=1",
-                   "--set", "policy_hidden=[8,8]", "--set", "value_hidden=[8,8]", "--set", "updates_per_chunk=1",
-                   "--total-steps", "32", "--eval-every", "0", "--no-tensorboard", "--no-progress",
-                   "--runs-dir", str(tmp_path)])
+    status = _train_tiny_population(["forest_0", "forest_1"], tmp_path)
     assert status == 0
     (run_dir,) = tmp_path.iterdir()
     resolved = yaml.safe_load((run_dir / "config.yaml").read_text())
@@ -130,6 +135,18 @@ def test_cli_population_on_mjx_writes_one_policy_per_track(tmp_path):
         assert policy.metadata["track"] == track and policy.metadata["run"] == run
         assert policy.env_config["observation"] == "privileged"
         assert policy.layers[0][0].shape[0] == observation_size("privileged")
+
+
+def test_seeds_of_one_track_are_files_of_their_own_that_name_the_track(tmp_path):
+    # `--tracks forest_0 forest_0`: two seeds side by side. The files are forest_0.run0/.run1, and
+    # each policy's metadata names forest_0, the track `mjquad eval --track forest_0` checks it against.
+    from mjquad.policy import Policy
+
+    assert _train_tiny_population(["forest_0", "forest_0"], tmp_path) == 0
+    (run_dir,) = tmp_path.iterdir()
+    for run in range(2):
+        policy = Policy.load(run_dir / "policies" / f"forest_0.run{run}.npz")
+        assert (policy.metadata["track"], policy.metadata["run"]) == ("forest_0", run)
 
 
 def test_mjx_reset_variant_pins_the_track():

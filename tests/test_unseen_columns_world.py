@@ -1,11 +1,16 @@
 """An unseen user world in the default run: a columns forest modelled outside the project
 (trimesh cylinders between a floor and a roof, exported to OBJ), imported with `mjquad scene
-import`, its track running towards +y (a heading no shipped policy was trained on), planned and
-flown. The planner, which knows the map, is the pilot until a generalizing policy ships that
-flies it (README, Generalization: the shipped forest_random policy finishes 0 of 10 here)."""
+import`, its track running towards +y (the forest policies were trained towards +x only),
+planned and flown: by the planner, which knows the map, and by the shipped generalizing policy
+(policies/mixed_random.npz, through `mjquad generalize --tracks`), which has never seen it. When it
+shipped it finished 10 of 10 here at 9.66 m/s; forest_random, trained on forests flown towards +x
+only, finishes 0 of 10 (README, Generalization)."""
+
+import csv
 
 from mjquad.cli import main as mjquad_main
 from mjquad.evaluation.evaluate import evaluate
+from mjquad.paths import policies_dir
 from user_world import columns_meshes, write_obj
 
 RUNS = 10
@@ -47,3 +52,15 @@ def test_an_imported_columns_world_towards_plus_y_is_planned_and_flown(tmp_path,
     evaluation = evaluate("polynomial", "columns_0", runs=RUNS, nthread=1)
     assert evaluation.summary.success_rate == 1.0
     assert evaluation.summary.mean_speed_mps > 4.0  # it flies the weave, not a crawl
+
+    # The generalizing policy, on a world and heading it has never seen; `mjquad generalize`
+    # takes the imported scene's track by name.
+    policy = policies_dir() / "mixed_random.npz"
+    assert mjquad_main(["generalize", "--policy", str(policy), "--forests", "0", "--tracks",
+                        "columns_0", "--track-runs", str(RUNS), "--threads", "1",
+                        "--out", str(tmp_path / "generalize")]) == 0
+    with (tmp_path / "generalize" / "generalization.csv").open() as handle:
+        (row,) = csv.DictReader(handle)
+    assert (row["pilot"], row["evaluation_set"], int(row["runs"])) == ("mixed_random", "columns_0", RUNS)
+    assert float(row["success_rate"]) >= 0.8, row
+    assert float(row["mean_speed_mps"]) > 8.0, row  # 9.66 m/s when it shipped

@@ -485,7 +485,7 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
                 for run, name in enumerate(variant_names):
                     snapshots.save(env_steps, trainer.export_policy(
                         state, config_of_run(state, run), platform_params,
-                        {**snapshot_metadata, "track": name, "run": run}, run=run), prefix=f"{name}.")
+                        {**snapshot_metadata, "track": run_tracks[run], "run": run}, run=run), prefix=f"{name}.")
             else:
                 snapshots.save(env_steps, trainer.export_policy(state, config_of_run(state, 0), platform_params,
                                                                 snapshot_metadata))
@@ -496,8 +496,10 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
         if stop():
             raise _StopRequested
 
-    # Track names (a .yaml path's stem) name each run's scalars and policy file.
-    variant_names = _run_names(tuple(Path(name).stem for name in getattr(env, "variant_names", ()))[: config.num_runs])
+    # Track names (a .yaml path's stem) name each run's scalars and policy file; the metadata keeps
+    # the track itself, so `mjquad eval` of a seed (forest_0.run1) on forest_0 does not warn.
+    run_tracks = tuple(Path(name).stem for name in getattr(env, "variant_names", ()))[: config.num_runs]
+    variant_names = _run_names(run_tracks)
     latest_state = {"state": state}
     started = time.perf_counter()
     try:
@@ -517,7 +519,7 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
         if population:
             (run_dir / "policies").mkdir(exist_ok=True)
             for run, name in enumerate(variant_names):
-                run_metadata = {**metadata, "track": name, "run": run, "num_runs": config.num_runs}
+                run_metadata = {**metadata, "track": run_tracks[run], "run": run, "num_runs": config.num_runs}
                 trainer.export_policy(state, config_of_run(state, run), platform_params, run_metadata,
                                       run=run).save(
                     run_dir / "policies" / f"{name}.npz")
@@ -647,7 +649,8 @@ def main(argv=None) -> int:
     add_arguments(parser)
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     args = parser.parse_args(argv)
-    args.command_line = None if argv is None else ["mjquad", "train", *argv]
+    # This is `mjquad train` on its own (python -m mjquad_train.cli ...): record it so.
+    args.command_line = ["mjquad", "train", *(sys.argv[1:] if argv is None else argv)]
     return run_command("mjquad train", run, args, debug=args.debug)
 
 
