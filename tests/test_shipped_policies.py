@@ -1,6 +1,6 @@
 """The shipped perception-aware policy of each scene family's track 0 still finishes its track in
-at least 90 % of 30 evaluation runs (the bar of policies/README.md), and forest_0 at least 90 % of
-its mean speed, so that a change of the task, the observation or the physics that breaks or slows
+at least 90 % of 30 evaluation runs (the bar of policies/README.md), and forest_0 and office_0 at
+least 90 % of their mean speed, so that a change of the task, the observation or the physics that breaks or slows
 them cannot land unnoticed."""
 
 import pytest
@@ -12,7 +12,8 @@ from mjquad.paths import policies_dir
 FAMILY_TRACKS = ("forest_0", "office_0", "racing_0", "obstacle_course_0")
 # Mean speed (m/s) of the shipped policies over the 30 runs of the test below;
 # a change that slows a policy by more than 10 % fails below. Raise these when faster ones ship.
-SHIPPED_MEAN_SPEED_MPS = {"forest_0": 17.02}  # measured over these 30 runs (17.016)
+# Measured over these 30 runs: 17.016 and 15.110.
+SHIPPED_MEAN_SPEED_MPS = {"forest_0": 17.02, "office_0": 15.11}
 # forest_0.randomized.npz under its training randomization, `mjquad eval --runs 30` when it shipped.
 RANDOMIZED_FOREST_0_MEAN_SPEED_MPS = 13.74
 
