@@ -1,7 +1,7 @@
-"""The shipped perception-aware policy of each scene family's track 0 still finishes its track in
-at least 90 % of 30 evaluation runs (the bar of policies/README.md), and forest_0 and office_0 at
-least 90 % of their mean speed, so that a change of the task, the observation or the physics that breaks or slows
-them cannot land unnoticed."""
+"""Every shipped perception-aware policy that reached the bar of policies/README.md (at least 29
+of 30 runs on its track) still finishes its track in at least 90 % of 30 evaluation runs and keeps
+at least 90 % of its mean speed, so that a change of the task, the observation or the physics
+that breaks or slows one of them cannot land unnoticed."""
 
 import pytest
 
@@ -9,23 +9,30 @@ from mjquad.evaluation.evaluate import evaluate
 from mjquad.evaluation.pilots import evaluation_config, load_pilot
 from mjquad.paths import policies_dir
 
-FAMILY_TRACKS = ("forest_0", "office_0", "racing_0", "obstacle_course_0")
-# Mean speed (m/s) of the shipped policies over the 30 runs of the test below;
-# a change that slows a policy by more than 10 % fails below. Raise these when faster ones ship.
-# Measured over these 30 runs: 17.016 and 15.110.
-SHIPPED_MEAN_SPEED_MPS = {"forest_0": 17.02, "office_0": 15.11}
-# forest_0.randomized.npz under its training randomization, `mjquad eval --runs 30` when it shipped.
-RANDOMIZED_FOREST_0_MEAN_SPEED_MPS = 13.74
+# Mean speed (m/s) of each shipped policy over the 30 runs of the test below, as measured when it
+# shipped (`mjquad eval --policy policies/<track>.npz --track <track> --runs 30` flies the same
+# runs); a change that slows a policy by more than 10 % fails below. Raise these when faster ones
+# ship. The tracks whose shipped attempt is at 0 % (office_3, racing_2, racing_3,
+# obstacle_course_2) are not here.
+SHIPPED_MEAN_SPEED_MPS = {
+    "forest_0": 17.02, "forest_1": 17.93, "forest_2": 11.43, "forest_3": 14.62,
+    "office_0": 15.11, "office_1": 7.89, "office_2": 8.65,
+    "racing_0": 6.11, "racing_1": 6.84,
+    "obstacle_course_0": 6.30, "obstacle_course_1": 7.46, "obstacle_course_3": 8.67,
+}
 
 
-@pytest.mark.parametrize("track", FAMILY_TRACKS)
-def test_shipped_policy_finishes_its_track_in_at_least_90_percent_of_30_runs(track):
+@pytest.mark.parametrize("track", sorted(SHIPPED_MEAN_SPEED_MPS))
+def test_shipped_policy_keeps_its_success_and_speed_over_30_runs(track):
     summary = evaluate(str(policies_dir() / f"{track}.npz"), track, runs=30, nthread=2).summary
     assert summary.runs == 30
     assert summary.success_rate >= 0.9, (track, summary.success_rate, summary.crashes[:3])
-    if track in SHIPPED_MEAN_SPEED_MPS:
-        assert summary.mean_speed_mps >= 0.9 * SHIPPED_MEAN_SPEED_MPS[track], (
-            track, summary.mean_speed_mps)
+    assert summary.mean_speed_mps >= 0.9 * SHIPPED_MEAN_SPEED_MPS[track], (
+        track, summary.mean_speed_mps)
+
+
+# forest_0.randomized.npz under its training randomization, `mjquad eval --runs 30` when it shipped.
+RANDOMIZED_FOREST_0_MEAN_SPEED_MPS = 13.74
 
 
 def test_randomization_trained_forest_0_policy_keeps_its_speed_under_its_training_randomization():
