@@ -20,6 +20,8 @@ SHIPPED_MEAN_SPEED_MPS = {
     "racing_0": 6.11, "racing_1": 6.84,
     "obstacle_course_0": 6.30, "obstacle_course_1": 7.46, "obstacle_course_3": 8.67,
 }
+# forest_0.randomized.npz under its training randomization, `mjquad eval --runs 30` when it shipped.
+RANDOMIZED_FOREST_0_MEAN_SPEED_MPS = 13.74
 
 
 @pytest.mark.parametrize("track", sorted(SHIPPED_MEAN_SPEED_MPS))
@@ -29,10 +31,6 @@ def test_shipped_policy_keeps_its_success_and_speed_over_30_runs(track):
     assert summary.success_rate >= 0.9, (track, summary.success_rate, summary.crashes[:3])
     assert summary.mean_speed_mps >= 0.9 * SHIPPED_MEAN_SPEED_MPS[track], (
         track, summary.mean_speed_mps)
-
-
-# forest_0.randomized.npz under its training randomization, `mjquad eval --runs 30` when it shipped.
-RANDOMIZED_FOREST_0_MEAN_SPEED_MPS = 13.74
 
 
 def test_randomization_trained_forest_0_policy_keeps_its_speed_under_its_training_randomization():
