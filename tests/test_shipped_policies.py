@@ -44,3 +44,17 @@ def test_randomization_trained_forest_0_policy_keeps_its_speed_under_its_trainin
     summary = evaluate(pilot, "forest_0", runs=10, nthread=2).summary
     assert summary.success_rate >= 0.9, (summary.success_rate, summary.crashes[:3])
     assert summary.mean_speed_mps >= 0.9 * RANDOMIZED_FOREST_0_MEAN_SPEED_MPS, summary.mean_speed_mps
+
+
+# policies/mixed_random.cap15.npz, trained on procedural mixed worlds only, on shipped forests it
+# has never seen: `mjquad generalize --policy policies/mixed_random.cap15.npz --tracks forest_0
+# forest_1 forest_3 --track-runs 30` gave 30/30 on each at these mean speeds when it shipped.
+GENERALIZING_CAP15_MEAN_SPEED_MPS = {"forest_0": 6.42, "forest_1": 6.54, "forest_3": 6.31}
+
+
+@pytest.mark.parametrize("track", sorted(GENERALIZING_CAP15_MEAN_SPEED_MPS))
+def test_capped_generalizing_policy_flies_unseen_shipped_forests(track):
+    summary = evaluate(str(policies_dir() / "mixed_random.cap15.npz"), track, runs=10, nthread=2).summary
+    assert summary.success_rate >= 0.9, (track, summary.success_rate, summary.crashes[:3])
+    assert summary.mean_speed_mps >= 0.9 * GENERALIZING_CAP15_MEAN_SPEED_MPS[track], (
+        track, summary.mean_speed_mps)
