@@ -1,7 +1,8 @@
 """Every shipped perception-aware policy that reached the bar of policies/README.md (at least 29
 of 30 runs on its track) still finishes its track in at least 90 % of 30 evaluation runs and keeps
 at least 90 % of its mean speed, so that a change of the task, the observation or the physics
-that breaks or slows one of them cannot land unnoticed."""
+that breaks or slows one of them cannot land unnoticed. The speed-capped generalizing policy is
+held the same way on three shipped forests it never trained on."""
 
 import pytest
 
@@ -22,15 +23,23 @@ SHIPPED_MEAN_SPEED_MPS = {
 }
 # forest_0.randomized.npz under its training randomization, `mjquad eval --runs 30` when it shipped.
 RANDOMIZED_FOREST_0_MEAN_SPEED_MPS = 13.74
+# policies/mixed_random.cap15.npz, trained on procedural mixed worlds only, on shipped forests it
+# has never seen: `mjquad eval --policy policies/mixed_random.cap15.npz --track <track> --runs 10`
+# (the runs of the test below) gave 10/10 on each at these mean speeds when it shipped.
+GENERALIZING_CAP15_MEAN_SPEED_MPS = {"forest_0": 6.37, "forest_1": 6.49, "forest_3": 6.27}
+
+
+def assert_keeps_90_percent(summary, shipped_mean_speed_mps: float, track: str):
+    """At least 90 % of the runs succeed, at a mean speed of at least 90 % of the shipped one."""
+    assert summary.success_rate >= 0.9, (track, summary.success_rate, summary.crashes[:3])
+    assert summary.mean_speed_mps >= 0.9 * shipped_mean_speed_mps, (track, summary.mean_speed_mps)
 
 
 @pytest.mark.parametrize("track", sorted(SHIPPED_MEAN_SPEED_MPS))
 def test_shipped_policy_keeps_its_success_and_speed_over_30_runs(track):
     summary = evaluate(str(policies_dir() / f"{track}.npz"), track, runs=30, nthread=2).summary
     assert summary.runs == 30
-    assert summary.success_rate >= 0.9, (track, summary.success_rate, summary.crashes[:3])
-    assert summary.mean_speed_mps >= 0.9 * SHIPPED_MEAN_SPEED_MPS[track], (
-        track, summary.mean_speed_mps)
+    assert_keeps_90_percent(summary, SHIPPED_MEAN_SPEED_MPS[track], track)
 
 
 def test_randomization_trained_forest_0_policy_keeps_its_speed_under_its_training_randomization():
@@ -42,19 +51,10 @@ def test_randomization_trained_forest_0_policy_keeps_its_speed_under_its_trainin
     assert (config.mass_randomization_fraction, config.control_latency_max_steps,
             config.depth_noise_std_fraction, config.wind_force_max_n) == (0.15, 2, 0.05, 0.75)
     summary = evaluate(pilot, "forest_0", runs=10, nthread=2).summary
-    assert summary.success_rate >= 0.9, (summary.success_rate, summary.crashes[:3])
-    assert summary.mean_speed_mps >= 0.9 * RANDOMIZED_FOREST_0_MEAN_SPEED_MPS, summary.mean_speed_mps
-
-
-# policies/mixed_random.cap15.npz, trained on procedural mixed worlds only, on shipped forests it
-# has never seen: `mjquad generalize --policy policies/mixed_random.cap15.npz --tracks forest_0
-# forest_1 forest_3 --track-runs 30` gave 30/30 on each at these mean speeds when it shipped.
-GENERALIZING_CAP15_MEAN_SPEED_MPS = {"forest_0": 6.42, "forest_1": 6.54, "forest_3": 6.31}
+    assert_keeps_90_percent(summary, RANDOMIZED_FOREST_0_MEAN_SPEED_MPS, "forest_0")
 
 
 @pytest.mark.parametrize("track", sorted(GENERALIZING_CAP15_MEAN_SPEED_MPS))
 def test_capped_generalizing_policy_flies_unseen_shipped_forests(track):
     summary = evaluate(str(policies_dir() / "mixed_random.cap15.npz"), track, runs=10, nthread=2).summary
-    assert summary.success_rate >= 0.9, (track, summary.success_rate, summary.crashes[:3])
-    assert summary.mean_speed_mps >= 0.9 * GENERALIZING_CAP15_MEAN_SPEED_MPS[track], (
-        track, summary.mean_speed_mps)
+    assert_keeps_90_percent(summary, GENERALIZING_CAP15_MEAN_SPEED_MPS[track], track)
