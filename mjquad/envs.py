@@ -30,6 +30,9 @@ instead of tracks.
                             and for half of them a ceiling, a track that changes height, all
                             turned by a uniform yaw
                             (mjquad.world.mixed_random)
+  MjQuad-MixedTurns-v0      MixedRandom's worlds where 70 % of the tracks turn sharply (right
+                            angles or a zig-zag, 4-8 waypoints) through waypoint tolerances of
+                            0.3-1.0 m (mjquad.scene.random_mixed.TURNING)
 
 Every family is registered in each task version (mjquad.task.config.TASK_VERSIONS):
   v0  the thesis's task: CTBR actions at 100 Hz with 2 RK4 substeps of 5 ms, the 34-d

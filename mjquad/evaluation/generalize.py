@@ -28,6 +28,7 @@ from mjquad.evaluation.pilots import (Pilot, PolicyPilot, evaluation_config, loa
 from mjquad.evaluation.report import write_csv
 from mjquad.evaluation.rollout import fly
 from mjquad.scene.random_forest import ForestDistribution, sample_forest_variants
+from mjquad.scene.random_mixed import TURNING, MixedDistribution
 from mjquad.task.config import TaskConfig
 from mjquad.world import mixed_random
 from mjquad.world.forest_random import HELD_OUT_FIRST_SEED, variants_world
@@ -37,6 +38,9 @@ from mjquad.world.specs import SPECS
 # (the label of the evaluation set). Both keep seeds from HELD_OUT_FIRST_SEED on out of training.
 FAMILIES = {spec.family: spec.scene for spec in SPECS.values() if spec.is_procedural}
 assert mixed_random.HELD_OUT_FIRST_SEED == HELD_OUT_FIRST_SEED
+# The mixed families share a scene; each draws its variants from its own distribution.
+MIXED_DISTRIBUTIONS = {"MixedRandom": MixedDistribution(), "MixedTurns": TURNING}
+SET_NAMES = {"MixedTurns": "mixed_turns"}  # the evaluated set's name, where not the scene's
 
 
 def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: int = 1,
@@ -47,8 +51,9 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
                             family: str = "ForestRandom") -> Evaluation:
     """`runs` episodes on each of the forests of seeds first_seed .. + num_forests - 1.
 
-    family: "ForestRandom" (the forests of `distribution`) or "MixedRandom" (the mixed worlds
-    of mjquad.scene.random_mixed; `distribution` is then unused). Either is drawn for the
+    family: "ForestRandom" (the forests of `distribution`), "MixedRandom" (the mixed worlds
+    of mjquad.scene.random_mixed) or "MixedTurns" (its TURNING distribution); `distribution` is
+    used by ForestRandom alone. Either is drawn for the
     pilot's platform (mjquad.evaluation.pilots.pilot_platform: a policy's own), whose collision
     radius the tracks' clearances build on.
 
@@ -66,12 +71,13 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
     seeds = range(int(first_seed), int(first_seed) + int(num_forests))
     task_config = evaluation_config(pilot, config)
     platform = pilot_platform(pilot)
-    if family == "MixedRandom":
-        variants = mixed_random.sample_mixed_variants(seeds, processes=processes,
-                                                      collision_radius_m=platform.collision_radius_m)
+    if family in MIXED_DISTRIBUTIONS:
+        mixed = MIXED_DISTRIBUTIONS[family]
+        variants = mixed_random.sample_mixed_variants(seeds, mixed, processes,
+                                                      platform.collision_radius_m)
 
         def build(chosen):
-            return mixed_random.variants_world(chosen, task_config, platform)
+            return mixed_random.variants_world(chosen, task_config, platform, mixed)
     else:
         variants = sample_forest_variants(seeds, distribution, processes,
                                           platform.collision_radius_m)
@@ -87,7 +93,7 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
                                       nthread)
             results += [dataclasses.replace(result, run=index * runs + result.run)
                         for result in flown]
-    name = f"{FAMILIES[family]}[{first_seed}:{first_seed + num_forests}]"
+    name = f"{SET_NAMES.get(family, FAMILIES[family])}[{first_seed}:{first_seed + num_forests}]"
     summary = summarize(results, name, pilot.name, seed)
     mean_count = float(np.mean([result.waypoint_count for result in results]))
     return Evaluation(dataclasses.replace(summary, waypoint_count=mean_count), results, log)

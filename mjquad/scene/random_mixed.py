@@ -1,4 +1,5 @@
-"""Procedural mixed worlds with a track each: the training distribution of MjQuad-MixedRandom.
+"""Procedural mixed worlds with a track each: the training distributions of MjQuad-MixedRandom
+and MjQuad-MixedTurns.
 
 A variant is drawn from one integer seed in a local frame whose +x is the direction of travel,
 then turned as a whole (obstacles, track, guiding path) by a uniform yaw about world z, so a
@@ -17,7 +18,10 @@ variant may be flown in any direction. In the local frame, on a `length_m` x `wi
   direction; free-standing blocks on the ground at `block_density_range_per_m2`;
 - a track: a start near the patch's -x end and 2-6 waypoints towards its +x end at random
   lateral offsets and heights (`altitude_range_m`), each passed along the direction from the
-  previous point. Obstacles whose surface comes closer than the drone's collision radius plus
+  previous point; or, for `turning_probability` of the variants (0 here, 0.7 in TURNING, the
+  distribution of MjQuad-MixedTurns), 4-8 waypoints that swing from one long side of the patch
+  to the other at right angles or in a zig-zag, with a tolerance of `turn_tolerance_range_m`.
+  Obstacles whose surface comes closer than the drone's collision radius plus
   `waypoint_margin_m` to the start or a waypoint are removed (gates excepted).
 
 The guiding path is planned in the local frame (mjquad.track.planner) on a grid SDF of the
@@ -103,6 +107,12 @@ class MixedDistribution:
     block_density_range_per_m2: tuple = (0.0, 0.01)  # free-standing boxes on the ground
     block_half_range_m: tuple = (0.3, 1.5)  # half sides in x and y
     block_height_range_m: tuple = (0.5, 4.0)
+    # --- turning tracks (none in MjQuad-MixedRandom; MjQuad-MixedTurns draws TURNING) ---
+    turning_probability: float = 0.0  # share of variants whose track turns sharply
+    turn_waypoint_count_range: tuple = (4, 8)  # inclusive
+    square_turn_probability: float = 0.5  # of those: right-angle turns, else a zig-zag
+    turn_tolerance_range_m: tuple = (0.3, 1.0)  # their waypoint tolerance, one per variant
+    min_wall_leg_m: float = 1.5  # a wall crosses only a leg that advances this far along x
 
     @property
     def max_capsules(self) -> int:
@@ -182,14 +192,51 @@ def _draw_trunks(rng, d: MixedDistribution):
     return start, end, radii, density
 
 
-def _wall_boxes(rng, d: MixedDistribution, start, waypoints, top_m):
+def _draw_turning_points(rng, d: MixedDistribution):
+    """Start (3,), waypoints (K, 3) of a track that turns sharply, from the patch's -x end
+    to its +x end, swinging from one long side to the other: either right-angle turns (legs
+    alternately straight across the patch and straight along it, as in corridors and rooms)
+    or a zig-zag (every leg crosses the patch at a slant; turns of up to ~150 degrees)."""
+    count = int(rng.integers(d.turn_waypoint_count_range[0], d.turn_waypoint_count_range[1] + 1))
+    x_start = -d.length_m / 2 + d.end_margin_m
+    x_end = d.length_m / 2 - d.end_margin_m
+    half_y = d.width_m / 2 - d.lateral_margin_m
+    side = rng.choice([-1.0, 1.0])
+    start = np.array([x_start, side * _uniform(rng, (0.5, 1.0)) * half_y,
+                      _uniform(rng, d.altitude_range_m)])
+    zs = rng.uniform(d.altitude_range_m[0], d.altitude_range_m[1], count)
+    if rng.uniform() < d.square_turn_probability:
+        # Even waypoints end a leg across the patch, odd ones a leg along it.
+        advances = (count + 1) // 2
+        step = (x_end - x_start) / advances
+        x, y, points = x_start, start[1], []
+        for index in range(count):
+            if index % 2 == 0:
+                side = -side
+                y = side * _uniform(rng, (0.5, 1.0)) * half_y
+            else:
+                x = x + step * _uniform(rng, (0.7, 1.0))
+            points.append([x, y])
+        xy = np.array(points)
+    else:
+        spacing = (x_end - x_start) / count
+        xs = x_start + spacing * (np.arange(1, count + 1) - rng.uniform(0.0, 0.3, count))
+        sides = -side * (-1.0) ** np.arange(count)  # alternate, starting on the far side
+        xy = np.stack([xs, sides * rng.uniform(0.5, 1.0, count) * half_y], axis=-1)
+    return start, np.concatenate([xy, zs[:, None]], axis=-1)
+
+
+def _wall_boxes(rng, d: MixedDistribution, start, waypoints, top_m, legs=None):
     """Boxes (centres (n, 3), half sizes (n, 3)) of walls across the patch, each at the middle
-    of a leg, with a rectangular opening near where the straight leg crosses it: four boxes
-    around the hole (below, above, either side)."""
+    of a leg (one of `legs`, default all), with a rectangular opening near where the straight
+    leg crosses it: four boxes around the hole (below, above, either side)."""
     if rng.uniform() >= d.wall_probability:
         return np.zeros((0, 3)), np.zeros((0, 3))
     points = np.vstack([start, waypoints])
-    legs = rng.permutation(len(waypoints))[:int(rng.integers(1, d.max_walls + 1))]
+    legs = np.arange(len(waypoints)) if legs is None else np.asarray(legs)
+    if len(legs) == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    legs = rng.permutation(legs)[:int(rng.integers(1, d.max_walls + 1))]
     centres, halves = [], []
     half_w = d.width_m / 2
     for leg in legs:
@@ -322,7 +369,15 @@ def _attempt(seed: int, attempt: int, d: MixedDistribution,
              collision_radius_m: float) -> MixedVariant:
     rng = np.random.default_rng([seed, attempt])
     start_c, end_c, radii, density = _draw_trunks(rng, d)
-    start, waypoints = draw_track_points(rng, d)  # the forest rule, on the local patch
+    # No draw for the choice where no track turns, so MjQuad-MixedRandom's variants stay as
+    # they were before turning tracks existed.
+    turning = d.turning_probability > 0 and rng.uniform() < d.turning_probability
+    if turning:
+        start, waypoints = _draw_turning_points(rng, d)
+        tolerance = _uniform(rng, d.turn_tolerance_range_m)
+    else:
+        start, waypoints = draw_track_points(rng, d)  # the forest rule, on the local patch
+        tolerance = d.waypoint_tolerance_m
     track_points = np.vstack([start, waypoints])
     ceiling = None
     if rng.uniform() < d.ceiling_probability:
@@ -331,7 +386,11 @@ def _attempt(seed: int, attempt: int, d: MixedDistribution,
     previous = np.vstack([start, waypoints[:-1]])
     directions = waypoints - previous
     directions /= np.linalg.norm(directions, axis=-1, keepdims=True)
-    wall_c, wall_h = _wall_boxes(rng, d, start, waypoints, d.trunk_top_m)
+    # A wall across a leg that runs across the patch would lie along it, so turning tracks
+    # get walls only on the legs that advance along x.
+    advance = np.diff(track_points[:, 0])
+    wall_legs = np.flatnonzero(advance >= d.min_wall_leg_m) if turning else None
+    wall_c, wall_h = _wall_boxes(rng, d, start, waypoints, d.trunk_top_m, wall_legs)
     block_c, block_h = _block_boxes(rng, d)
     box_c, box_h = np.vstack([wall_c, block_c]), np.vstack([wall_h, block_h])
     obstacles = TrackObstacles(start_c, end_c, radii, box_c, box_h, np.zeros(len(box_c)),
@@ -359,9 +418,10 @@ def _attempt(seed: int, attempt: int, d: MixedDistribution,
         name=f"{SCENE_NAME}_{seed}", file=Path(f"<{SCENE_NAME} seed {seed}>"), scene=SCENE_NAME,
         start_position=start, start_yaw_rad=start_yaw, start_velocity=np.zeros(3),
         waypoint_positions=waypoints, waypoint_directions=directions,
-        waypoint_tolerances_m=np.full(len(waypoints), d.waypoint_tolerance_m),
+        waypoint_tolerances_m=np.full(len(waypoints), tolerance),
         guiding_path=path, train=True, eval=True,
-        description=(f"procedural mixed world, seed {seed}: {len(obstacles.capsule_radius_m)} "
+        description=(f"procedural mixed world, seed {seed}{', turning track' if turning else ''}: "
+                     f"{len(obstacles.capsule_radius_m)} "
                      f"trunks (density {density:.3f}/m2), {len(obstacles.box_yaw_rad)} boxes "
                      f"({len(gated)} gates), "
                      f"ceiling {'none' if ceiling is None else f'{ceiling:.2f} m'}, "
@@ -463,3 +523,8 @@ def patch_scene(distribution: MixedDistribution = MixedDistribution(),
         sdf_resolution_m=0.25,
         comment=("the shared ground of mjquad.scene.random_mixed variants; their obstacles "
                  f"are drawn per variant from {d}"))
+
+
+# MjQuad-MixedTurns: the mixed worlds where most tracks turn sharply (_draw_turning_points), with
+# waypoint tolerances as tight as the office's and the obstacle course's.
+TURNING = MixedDistribution(turning_probability=0.7)

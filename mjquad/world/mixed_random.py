@@ -1,4 +1,5 @@
-"""The world of MjQuad-MixedRandom: a bank of procedural mixed-world variants, one per seed.
+"""The worlds of MjQuad-MixedRandom and MjQuad-MixedTurns: banks of procedural mixed-world
+variants, one per seed (MixedTurns: of the distribution mjquad.scene.random_mixed.TURNING).
 
 Each variant (mjquad.scene.random_mixed) is a track of the bank with its own obstacles (leaning
 trunks, boxes, an optional ceiling: TaskContext.trunks holds an
@@ -22,6 +23,7 @@ from mjquad.quad.params import Platform, load_platform
 from mjquad.scene import load_scene
 from mjquad.scene.random_mixed import (
     SCENE_NAME,
+    TURNING,
     MixedDistribution,
     MixedVariant,
     sample_mixed_variants,
@@ -62,3 +64,10 @@ def random_mixed_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int
     variants = sample_mixed_variants(seeds, distribution, processes,
                                      platform.collision_radius_m)
     return variants_world(variants, config, platform, distribution)
+
+
+def random_turns_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int = 0,
+                       config: TaskConfig | None = None, platform: Platform | None = None,
+                       processes: int | None = None) -> TaskWorld:
+    """random_mixed_world of the TURNING distribution (MjQuad-MixedTurns)."""
+    return random_mixed_world(num_variants, first_seed, config, platform, TURNING, processes)

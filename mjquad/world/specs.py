@@ -149,6 +149,11 @@ def _family_specs(version: str) -> list[EnvSpec]:
                 generator="mixed_random:random_mixed_world",
                 summary="procedural mixed worlds (leaning trunks, walls with openings, gates, "
                         "blocks, ceilings, any heading): the keywords of ForestRandom"),
+        EnvSpec("MixedTurns", version, "procedural", "mixed_random",
+                generator="mixed_random:random_turns_world",
+                summary="MixedRandom's worlds where 70 % of the tracks turn sharply (right "
+                        "angles or a zig-zag) through tight waypoints: the keywords of "
+                        "ForestRandom"),
     ]
 
 
