@@ -39,7 +39,7 @@ def parse_args():
                         choices=["depth", "depth_heading", "no_depth"],
                         help="observation variant; no_depth skips the ray casts (for comparison)")
     parser.add_argument("--num-variants", type=int, default=None,
-                        help="procedural IDs (ForestRandom, MixedRandom): variants in the bank")
+                        help="procedural IDs (ForestRandom, MixedRandom, MixedTurns): variants in the bank")
     parser.add_argument("--processes", type=int, default=None,
                         help="procedural IDs: worker processes drawing the variants not cached")
     parser.add_argument("--repeats", type=int, default=2,

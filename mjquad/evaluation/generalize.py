@@ -53,7 +53,7 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
 
     family: "ForestRandom" (the forests of `distribution`), "MixedRandom" (the mixed worlds
     of mjquad.scene.random_mixed) or "MixedTurns" (its TURNING distribution); `distribution` is
-    used by ForestRandom alone. Either is drawn for the
+    used by ForestRandom alone. Each is drawn for the
     pilot's platform (mjquad.evaluation.pilots.pilot_platform: a policy's own), whose collision
     radius the tracks' clearances build on.
 
