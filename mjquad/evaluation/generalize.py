@@ -28,7 +28,6 @@ from mjquad.evaluation.pilots import (Pilot, PolicyPilot, evaluation_config, loa
 from mjquad.evaluation.report import write_csv
 from mjquad.evaluation.rollout import fly
 from mjquad.scene.random_forest import ForestDistribution, sample_forest_variants
-from mjquad.scene.random_mixed import TURNING, MixedDistribution
 from mjquad.task.config import TaskConfig
 from mjquad.world import mixed_random
 from mjquad.world.forest_random import HELD_OUT_FIRST_SEED, variants_world
@@ -38,8 +37,6 @@ from mjquad.world.specs import SPECS
 # (the label of the evaluation set). Both keep seeds from HELD_OUT_FIRST_SEED on out of training.
 FAMILIES = {spec.family: spec.scene for spec in SPECS.values() if spec.is_procedural}
 assert mixed_random.HELD_OUT_FIRST_SEED == HELD_OUT_FIRST_SEED
-# The mixed families share a scene; each draws its variants from its own distribution.
-MIXED_DISTRIBUTIONS = {"MixedRandom": MixedDistribution(), "MixedTurns": TURNING}
 SET_NAMES = {"MixedTurns": "mixed_turns"}  # the evaluated set's name, where not the scene's
 
 
@@ -71,8 +68,8 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
     seeds = range(int(first_seed), int(first_seed) + int(num_forests))
     task_config = evaluation_config(pilot, config)
     platform = pilot_platform(pilot)
-    if family in MIXED_DISTRIBUTIONS:
-        mixed = MIXED_DISTRIBUTIONS[family]
+    if family in mixed_random.FAMILY_DISTRIBUTIONS:
+        mixed = mixed_random.FAMILY_DISTRIBUTIONS[family]
         variants = mixed_random.sample_mixed_variants(seeds, mixed, processes,
                                                       platform.collision_radius_m)
 

@@ -33,6 +33,8 @@ from mjquad.task.mixed_obstacles import ObstacleSet, obstacle_set
 from mjquad.world.task_world import TaskWorld, build_task_world
 
 DEFAULT_NUM_VARIANTS = 1024
+# The distribution each mixed family (MjQuad-<family>) draws its variants from; they share a scene.
+FAMILY_DISTRIBUTIONS = {"MixedRandom": MixedDistribution(), "MixedTurns": TURNING}
 HELD_OUT_FIRST_SEED = 1_000_000
 
 
@@ -70,4 +72,5 @@ def random_turns_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int
                        config: TaskConfig | None = None, platform: Platform | None = None,
                        processes: int | None = None) -> TaskWorld:
     """random_mixed_world of the TURNING distribution (MjQuad-MixedTurns)."""
-    return random_mixed_world(num_variants, first_seed, config, platform, TURNING, processes)
+    return random_mixed_world(num_variants, first_seed, config, platform,
+                              FAMILY_DISTRIBUTIONS["MixedTurns"], processes)
