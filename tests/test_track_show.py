@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mjquad.cli import main as mjquad_main
-from mjquad.track.commands import path_clearance
+from mjquad.track.validate import path_clearance
 
 
 class PointSDF:

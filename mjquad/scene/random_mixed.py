@@ -388,8 +388,8 @@ def _attempt(seed: int, attempt: int, d: MixedDistribution,
     directions /= np.linalg.norm(directions, axis=-1, keepdims=True)
     # A wall across a leg that runs across the patch would lie along it, so turning tracks
     # get walls only on the legs that advance along x.
-    wall_legs = (np.flatnonzero(np.diff(track_points[:, 0]) >= d.min_wall_leg_m) if turning
-                 else None)
+    advance = np.diff(track_points[:, 0])
+    wall_legs = np.flatnonzero(advance >= d.min_wall_leg_m) if turning else None
     wall_c, wall_h = _wall_boxes(rng, d, start, waypoints, d.trunk_top_m, wall_legs)
     block_c, block_h = _block_boxes(rng, d)
     box_c, box_h = np.vstack([wall_c, block_c]), np.vstack([wall_h, block_h])

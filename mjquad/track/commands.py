@@ -10,7 +10,7 @@ import numpy as np
 from mjquad.quad.params import load_platform
 from mjquad.track import geometry
 from mjquad.track.clearances import PLANNING_MARGIN_M
-from mjquad.track.planner import PlannerSettings, segment_distances
+from mjquad.track.planner import PlannerSettings
 from mjquad.track.schema import TrackError, list_tracks, parse_track_file
 from mjquad.track.store import write_guiding_path
 from mjquad.track import validate as checks
@@ -63,34 +63,14 @@ def _fmt(vector) -> str:
     return "[" + ", ".join(f"{v:7.2f}" for v in vector) + "]"
 
 
-def path_clearance(sdf, guiding_path, clearance_m: float):
-    """Where a guiding path comes closest to the scene, and how much of it runs tight.
-
-    Returns (distance m, point (3,), segment index, metres of path closer than clearance_m),
-    from the SDF sampled every PATH_CHECK_STEP_M at most along each segment (the validation's
-    sampling)."""
-    points = np.asarray(guiding_path, dtype=np.float64)
-    starts, ends = points[:-1], points[1:]
-    distances = segment_distances(sdf, starts, ends, checks.PATH_CHECK_STEP_M)  # (N, M)
-    segment, sample = np.unravel_index(int(np.argmin(distances)), distances.shape)
-    fraction = sample / (distances.shape[1] - 1)
-    closest = starts[segment] + fraction * (ends[segment] - starts[segment])
-    # Each sample stands for 1 / (M - 1) of its segment; the two ends for half that each.
-    weights = np.full(distances.shape[1], 1.0)
-    weights[[0, -1]] = 0.5
-    spacing = np.linalg.norm(ends - starts, axis=-1) / (distances.shape[1] - 1)  # (N,)
-    tight_m = float(((distances < clearance_m) * weights * spacing[:, None]).sum())
-    return float(distances[segment, sample]), closest, int(segment), tight_m
-
-
 def _show(args) -> int:
     track = load_track(args.track)
     scene = scene_for_track(track)
     path = geometry.path_arrays(track.guiding_path)
     radius_m = float(load_platform().collision_radius_m)
     planning_m = checks.planning_clearance_m(track, radius_m)
-    clearance, closest, segment, tight_m = path_clearance(scene.sdf, track.guiding_path,
-                                                          planning_m)
+    clearance, closest, segment, tight_m = checks.path_clearance(scene.sdf, track.guiding_path,
+                                                                 planning_m)
     print(f"track {track.name}  ({track.file})")
     print(f"  scene {track.scene}   train {track.train}   eval {track.eval}")
     if track.description:

@@ -112,6 +112,26 @@ def check_guiding_path(track: Track, scene, radius_m: float) -> None:
                          f"{MAX_START_OFFSET_M} m allowed")
 
 
+def path_clearance(sdf, guiding_path, clearance_m: float):
+    """Where a guiding path comes closest to the scene, and how much of it runs tight.
+
+    Returns (distance m, point (3,), segment index, metres of path closer than clearance_m),
+    from the SDF sampled every PATH_CHECK_STEP_M at most along each segment (the validation's
+    sampling)."""
+    points = np.asarray(guiding_path, dtype=np.float64)
+    starts, ends = points[:-1], points[1:]
+    distances = segment_distances(sdf, starts, ends, PATH_CHECK_STEP_M)  # (N, M)
+    segment, sample = np.unravel_index(int(np.argmin(distances)), distances.shape)
+    fraction = sample / (distances.shape[1] - 1)
+    closest = starts[segment] + fraction * (ends[segment] - starts[segment])
+    # Each sample stands for 1 / (M - 1) of its segment; the two ends for half that each.
+    weights = np.full(distances.shape[1], 1.0)
+    weights[[0, -1]] = 0.5
+    spacing = np.linalg.norm(ends - starts, axis=-1) / (distances.shape[1] - 1)  # (N,)
+    tight_m = float(((distances < clearance_m) * weights * spacing[:, None]).sum())
+    return float(distances[segment, sample]), closest, int(segment), tight_m
+
+
 def validate_track(track: Track, scene, radius_m: float) -> None:
     """Check a parsed track against its scene (a mjquad.scene.Scene, module docstring) for a
     collision radius r = radius_m; raises TrackError."""
