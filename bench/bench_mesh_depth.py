@@ -9,6 +9,8 @@ track is forest_0 with the scene renamed. The mesh env casts depth with mjquad.b
 
   python bench/bench_mesh_depth.py --envs 1024 4096 16384 --steps 200   # the GPU target
   python bench/bench_mesh_depth.py --envs 4 --steps 5 --repeats 1        # a quick CPU check
+  python bench/bench_mesh_depth.py --user-dir DIR --import-only          # import once, measure
+                                                                         # later with --user-dir DIR
 
 Every figure is also printed as one JSON line (bench/bench_json.py; the device is JAX's device,
 GPU or CPU).
@@ -41,6 +43,12 @@ def parse_args():
     parser.add_argument("--resolution", type=float, default=0.2,
                         help="SDF cell of the imported world (m); collisions only, not depth")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--user-dir", type=Path, default=None,
+                        help="user data folder of the imported world (default: a new temporary "
+                             "one); a folder that already holds it is reused without importing, "
+                             "so a machine without libigl can measure a world imported elsewhere")
+    parser.add_argument("--import-only", action="store_true",
+                        help="import the world into --user-dir and stop")
     return parser.parse_args()
 
 
@@ -94,20 +102,27 @@ def main():
     print(f"device: {jax.devices()[0].device_kind} ({jax.default_backend()})")
     print(versions())
     folder = Path(tempfile.mkdtemp(prefix="mjquad_mesh_bench_"))
-    os.environ["MJQUAD_USER_DIR"] = str(folder / "user")
+    user_dir = (args.user_dir or folder / "user").resolve()
+    os.environ["MJQUAD_USER_DIR"] = str(user_dir)
     from mjquad.backends.mjx import MjxQuadEnv, make_env
-    from mjquad.scene.obj_import import import_obj
     from mjquad.world.tracks import load_track
 
-    triangles = forest_as_obj(folder / "forest_mesh.obj", args.sections)
-    start = time.perf_counter()
-    import_obj(folder / "forest_mesh.obj", name="forest_mesh", resolution_m=args.resolution)
-    print(f"OBJ forest: {triangles} triangles, imported (SDF at {args.resolution} m) in "
-          f"{time.perf_counter() - start:.1f} s")
-    track = folder / "user" / "tracks" / "forest_mesh_0.yaml"
-    track.parent.mkdir(parents=True, exist_ok=True)
-    text = load_track("forest_0").file.read_text()
-    track.write_text(text.replace("scene: forest\n", "scene: forest_mesh\n", 1))
+    track = user_dir / "tracks" / "forest_mesh_0.yaml"
+    if track.exists():
+        print(f"OBJ forest: reusing the world imported in {user_dir}")
+    else:
+        from mjquad.scene.obj_import import import_obj
+
+        triangles = forest_as_obj(folder / "forest_mesh.obj", args.sections)
+        start = time.perf_counter()
+        import_obj(folder / "forest_mesh.obj", name="forest_mesh", resolution_m=args.resolution)
+        print(f"OBJ forest: {triangles} triangles, imported (SDF at {args.resolution} m) in "
+              f"{time.perf_counter() - start:.1f} s")
+        track.parent.mkdir(parents=True, exist_ok=True)
+        text = load_track("forest_0").file.read_text()
+        track.write_text(text.replace("scene: forest\n", "scene: forest_mesh\n", 1))
+    if args.import_only:
+        return
 
     results = {}
     for name, build in (("mesh", lambda: MjxQuadEnv([str(track)])),

@@ -9,8 +9,11 @@ IDs (each: `gymnasium.make(ID, track=..., config=..., **task_overrides)` for one
 batched CPU environment). `track` is a track of the ID's scene or of a user's own scene (the
 track file names its scene; see resolve_tracks), by name or as a .yaml path;
 `config` a TaskConfig; other keywords override TaskConfig fields (e.g. `eval_mode=True`,
-`observation="no_depth"`); the procedural IDs take `num_variants`, `first_seed` and `processes`
-instead of tracks.
+`observation="no_depth"`); the procedural IDs take `num_variants`, `first_seed`, `processes`
+and `waypoint_margin_m` instead of tracks. `waypoint_margin_m` (m, a finite float >= 0; default
+None: the family's own, 0.75) is how far beyond the drone's collision radius every obstacle of a
+variant keeps from its start and waypoints (gates excepted): a smaller one trains on banks with
+obstacles nearer the waypoints, drawn and cached as a bank of their own.
 
   MjQuad-Forest-v0          forest scene, default track forest_0
   MjQuad-Office-v0          office scene, default track office_0

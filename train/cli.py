@@ -11,6 +11,10 @@ The environment: --env picks the ID, --tracks the tracks of its scene (default: 
 --env-set overrides task config fields (mjquad.task.config.TaskConfig), e.g. the minimum-time RL
 baseline on one track:
   mjquad train --env MjQuad-Forest-v0 --tracks forest_1 --env-set observation=privileged
+For a procedural ID, --env-set also sets the world keywords of its bank (num_variants, first_seed,
+processes, waypoint_margin_m; mjquad.envs), e.g. a bank whose obstacles may stand nearer the
+waypoints than the default lets them (0.25 m beyond the collision radius instead of 0.75 m):
+  mjquad train --env MjQuad-MixedTurns-v1 --env-set waypoint_margin_m=0.25
 JAX only: `--set num_runs=R` trains R independent runs side by side in one program, run r on the
 r-th of --tracks (one policy per track, policies/<track>.npz in the run folder):
   mjquad train --env MjQuad-Racing-v0 --tracks racing_0 racing_1 racing_2 racing_3 --set num_runs=4
@@ -51,7 +55,10 @@ JAX_FIELDS_ADDED_LATER = {"speed_gate_success": 0.0, "speed_gate_window": 8, "sp
 EVAL_EVERY_DEFAULT = {"jax": 50_000_000, "sb3": 5_000_000}
 CHECKPOINT_EVERY_DEFAULT = 10_000_000
 # Keywords of the env constructors other than task config fields.
-ENV_KEYWORDS = ("tracks", "track", "num_variants", "first_seed", "processes")
+ENV_KEYWORDS = ("tracks", "track", "num_variants", "first_seed", "processes", "waypoint_margin_m")
+# Those of them that are floats: YAML reads `1` as an int and `1e-1` as text, and the procedural
+# generators' cache key (the distribution's repr) would tell 1 from 1.0.
+FLOAT_ENV_KEYWORDS = ("waypoint_margin_m",)
 _EXPONENT_NUMBER = re.compile(r"^[-+]?\d+(\.\d*)?[eE][-+]?\d+$")
 
 
@@ -77,7 +84,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "with --set num_runs=R, run r trains on the r-th")
     parser.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE", dest="env_overrides",
                         help="override one task config field of the env (YAML value syntax, e.g. "
-                             "--env-set observation=privileged); repeatable")
+                             "--env-set observation=privileged), or set a world keyword of a procedural "
+                             "ID (num_variants, first_seed, processes, waypoint_margin_m); repeatable")
     parser.add_argument("--config", type=Path, metavar="YAML", help="YAML mapping of trainer config fields to values")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
                         help="override one config field (YAML value syntax, e.g. --set num_envs=4096 "
@@ -311,6 +319,8 @@ def _check_env(args) -> None:
         raise UnknownEnvError(f"--env '{args.env}': unknown env ID; available: {', '.join([TOY_ENV_ID] + env_ids())}")
     fields = {field.name: field for field in dataclasses.fields(TaskConfig)}
     for key, value in list(args.env_kwargs.items()):
+        if key in FLOAT_ENV_KEYWORDS:
+            args.env_kwargs[key] = _env_float(key, value)
         if key in ENV_KEYWORDS:
             continue
         if key not in fields:
@@ -319,6 +329,16 @@ def _check_env(args) -> None:
         default = fields[key].default
         if isinstance(default, (int, float)) and not isinstance(default, bool):
             args.env_kwargs[key] = _yaml_number(value)
+
+
+def _env_float(key: str, value):
+    """An --env-set value of FLOAT_ENV_KEYWORDS as a float (None stays: the env's default)."""
+    value = _yaml_number(value)
+    if isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if value is not None and not isinstance(value, float):
+        raise ConfigError(f"--env-set {key}={value}: '{key}' = {value!r} should be of type float")
+    return value
 
 
 def _policy_metadata(args, **fields) -> dict:

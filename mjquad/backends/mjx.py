@@ -573,15 +573,16 @@ class MjxQuadEnv:
 
 def make_env(env, track=None, tracks=None, config: TaskConfig | None = None, platform=None,
              num_variants: int | None = None, first_seed: int = 0, processes: int | None = None,
-             **task_overrides) -> MjxQuadEnv:
+             waypoint_margin_m: float | None = None, **task_overrides) -> MjxQuadEnv:
     """The functional MJX env of an env spec or its ID (mjquad.world.specs), with the world
     keywords of mjquad.backends.mujoco_cpu.make_env (EnvSpec.world): `track` picks a track of
     the ID's scene (a name or a .yaml path), `tracks` several; other keywords override
     TaskConfig fields (e.g. eval_mode=True). A multi-track ID samples its train-enabled tracks
     per reset, or the eval-enabled ones with eval_mode=True; a procedural ID samples one of
-    num_variants variants (seeds first_seed..; processes: see EnvSpec.world)."""
+    num_variants variants (seeds first_seed..; processes, waypoint_margin_m: see
+    EnvSpec.world)."""
     world = get_spec(env).world(track, tracks, config, platform, num_variants, first_seed,
-                                processes, **task_overrides)
+                                processes, waypoint_margin_m, **task_overrides)
     return MjxQuadEnv((), world=world)
 
 

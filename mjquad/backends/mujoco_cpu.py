@@ -634,14 +634,16 @@ class MjQuadVectorEnv(VectorEnv):
 
 def make_env(env, track=None, tracks=None, config: TaskConfig | None = None, platform=None,
              num_variants: int | None = None, first_seed: int = 0, processes: int | None = None,
+             waypoint_margin_m: float | None = None,
              render_mode: str | None = None, render_camera: str = "chase",
              render_width: int = 640, render_height: int = 480,
              **task_overrides) -> MjQuadEnv:
     """One MuJoCo CPU environment of an env spec or its ID (mjquad.world.specs), the entry point
-    Gymnasium calls for every ID. The world keywords (track .. processes, task_overrides) are
-    those of mjquad.backends.mjx.make_env (EnvSpec.world); the render keywords: see MjQuadEnv."""
+    Gymnasium calls for every ID. The world keywords (track .. waypoint_margin_m,
+    task_overrides) are those of mjquad.backends.mjx.make_env (EnvSpec.world); the render
+    keywords: see MjQuadEnv."""
     world = get_spec(env).world(track, tracks, config, platform, num_variants, first_seed,
-                                processes, **task_overrides)
+                                processes, waypoint_margin_m, **task_overrides)
     return MjQuadEnv((), render_mode=render_mode, render_camera=render_camera,
                      render_width=render_width, render_height=render_height, world=world)
 
@@ -649,10 +651,11 @@ def make_env(env, track=None, tracks=None, config: TaskConfig | None = None, pla
 def make_vector_env(env, num_envs: int, track=None, tracks=None,
                     config: TaskConfig | None = None, platform=None,
                     num_variants: int | None = None, first_seed: int = 0,
-                    processes: int | None = None, nthread: int = 0, render_mode=None,
+                    processes: int | None = None, waypoint_margin_m: float | None = None,
+                    nthread: int = 0, render_mode=None,
                     **task_overrides) -> MjQuadVectorEnv:
     """`num_envs` batched MuJoCo CPU environments of an env spec or its ID (Gymnasium's vector
     entry point of every ID); keywords as make_env, nthread: worker threads (0: all CPUs)."""
     world = get_spec(env).world(track, tracks, config, platform, num_variants, first_seed,
-                                processes, **task_overrides)
+                                processes, waypoint_margin_m, **task_overrides)
     return MjQuadVectorEnv((), num_envs, nthread=nthread, render_mode=render_mode, world=world)

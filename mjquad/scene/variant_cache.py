@@ -1,6 +1,7 @@
 """What the procedural generators share (mjquad.scene.random_forest, random_mixed): redrawing a
-seed until its track can be planned, and a per-machine cache of drawn variants, one atomic file
-per seed, filled by spawned worker processes where many seeds are missing.
+seed until its track can be planned, a per-machine cache of drawn variants, one atomic file
+per seed, filled by spawned worker processes where many seeds are missing, and the
+`waypoint_margin_m` world keyword of the procedural env IDs (with_waypoint_margin).
 
 Each generator keeps its own variant type, file fields and CACHE_VERSION; this module only
 knows paths and callables.
@@ -8,7 +9,9 @@ knows paths and callables.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import math
 import os
 import warnings
 from concurrent.futures import ProcessPoolExecutor
@@ -44,6 +47,22 @@ def cache_folder(scene_name: str, cache_version: int, collision_radius_m: float,
     root = Path(os.environ.get("MJQUAD_CACHE", Path.home() / ".cache" / "mjquad"))
     text = f"{cache_version} {float(collision_radius_m)!r} {distribution!r}"
     return root / scene_name / hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def with_waypoint_margin(distribution, waypoint_margin_m: float | None):
+    """`distribution` with its waypoint_margin_m replaced (None: as it is). The margin is stored
+    as a float: it is part of the cache key (the distribution's repr), where 1 and 1.0 would name
+    two folders for one bank. ValueError unless it is a finite number >= 0 (m)."""
+    if waypoint_margin_m is None:
+        return distribution
+    try:
+        margin = float(waypoint_margin_m)
+    except (TypeError, ValueError):
+        margin = math.nan
+    if isinstance(waypoint_margin_m, bool) or not math.isfinite(margin) or margin < 0:
+        raise ValueError(f"waypoint_margin_m must be a finite number >= 0 (m), got "
+                         f"{waypoint_margin_m!r}")
+    return dataclasses.replace(distribution, waypoint_margin_m=margin)
 
 
 def through_cache(path: Path, load, draw, save):

@@ -12,6 +12,10 @@ world's platform and kept in a cache per machine and radius
 Seeds: training uses seeds first_seed .. first_seed + num_variants - 1 (default 0 .. 1023);
 evaluation on unseen forests uses seeds from HELD_OUT_FIRST_SEED on, which no training bank of
 fewer than HELD_OUT_FIRST_SEED variants reaches.
+
+waypoint_margin_m (a world keyword of the ID) draws a training bank whose trunks may stand closer
+to the start and the waypoints than the default margin lets them (as some shipped tracks' do);
+evaluation on unseen forests keeps the default distribution.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from mjquad.scene.random_forest import (
     ForestVariant,
     sample_forest_variants,
 )
+from mjquad.scene.variant_cache import with_waypoint_margin
 from mjquad.task.config import TaskConfig
 from mjquad.task.obstacles import TrunkSet, trunk_set
 from mjquad.world.task_world import TaskWorld, build_task_world
@@ -52,11 +57,15 @@ def variants_world(variants: Sequence[ForestVariant], config: TaskConfig | None 
 def random_forest_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int = 0,
                         config: TaskConfig | None = None, platform: Platform | None = None,
                         distribution: ForestDistribution = ForestDistribution(),
-                        processes: int | None = None) -> TaskWorld:
+                        processes: int | None = None,
+                        waypoint_margin_m: float | None = None) -> TaskWorld:
     """A world of the variants of seeds first_seed .. first_seed + num_variants - 1, drawn with
-    the platform's collision radius."""
+    the platform's collision radius. waypoint_margin_m (m, None: the distribution's own) replaces
+    the distribution's: trunks closer than the collision radius plus it to the start or a
+    waypoint are removed (a new bank, cached in a folder of its own)."""
     if num_variants < 1:
         raise ValueError(f"num_variants must be >= 1, got {num_variants}")
+    distribution = with_waypoint_margin(distribution, waypoint_margin_m)
     platform = platform if platform is not None else load_platform()
     seeds = range(int(first_seed), int(first_seed) + int(num_variants))
     variants = sample_forest_variants(seeds, distribution, processes,

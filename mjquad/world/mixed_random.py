@@ -13,6 +13,10 @@ world's platform and cached per machine and radius (mjquad.scene.random_mixed.ca
 Seeds: training uses seeds first_seed .. first_seed + num_variants - 1 (default 0 .. 1023);
 evaluation on unseen worlds uses seeds from HELD_OUT_FIRST_SEED on, which no training bank of
 fewer than HELD_OUT_FIRST_SEED variants reaches.
+
+waypoint_margin_m (a world keyword of the IDs) draws a training bank whose obstacles may stand
+closer to the start and the waypoints than the family's default margin lets them (as some shipped
+tracks' do); evaluation on unseen worlds keeps the families' default distributions.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from mjquad.scene.random_mixed import (
     MixedVariant,
     sample_mixed_variants,
 )
+from mjquad.scene.variant_cache import with_waypoint_margin
 from mjquad.task.config import TaskConfig
 from mjquad.task.mixed_obstacles import ObstacleSet, obstacle_set
 from mjquad.world.task_world import TaskWorld, build_task_world
@@ -56,11 +61,15 @@ def variants_world(variants: Sequence[MixedVariant], config: TaskConfig | None =
 def random_mixed_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int = 0,
                        config: TaskConfig | None = None, platform: Platform | None = None,
                        distribution: MixedDistribution = MixedDistribution(),
-                       processes: int | None = None) -> TaskWorld:
+                       processes: int | None = None,
+                       waypoint_margin_m: float | None = None) -> TaskWorld:
     """A world of the variants of seeds first_seed .. first_seed + num_variants - 1, drawn with
-    the platform's collision radius."""
+    the platform's collision radius. waypoint_margin_m (m, None: the distribution's own) replaces
+    the distribution's: obstacles other than gates closer than the collision radius plus it to
+    the start or a waypoint are removed (a new bank, cached in a folder of its own)."""
     if num_variants < 1:
         raise ValueError(f"num_variants must be >= 1, got {num_variants}")
+    distribution = with_waypoint_margin(distribution, waypoint_margin_m)
     platform = platform if platform is not None else load_platform()
     seeds = range(int(first_seed), int(first_seed) + int(num_variants))
     variants = sample_mixed_variants(seeds, distribution, processes,
@@ -70,7 +79,8 @@ def random_mixed_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int
 
 def random_turns_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int = 0,
                        config: TaskConfig | None = None, platform: Platform | None = None,
-                       processes: int | None = None) -> TaskWorld:
+                       processes: int | None = None,
+                       waypoint_margin_m: float | None = None) -> TaskWorld:
     """random_mixed_world of the TURNING distribution (MjQuad-MixedTurns)."""
     return random_mixed_world(num_variants, first_seed, config, platform,
-                              FAMILY_DISTRIBUTIONS["MixedTurns"], processes)
+                              FAMILY_DISTRIBUTIONS["MixedTurns"], processes, waypoint_margin_m)

@@ -43,7 +43,8 @@ class EnvSpec:
     scene: str  # the scene flown; for "procedural", the generator's shared scene
     track_prefix: str = ""  # "multi_track": the tracks of `scene` whose names start with this
     # "procedural": "<module of mjquad.world>:<function>" that draws a bank of variants, called
-    # as function(num_variants, first_seed, config, platform=..., processes=...)
+    # as function(num_variants, first_seed, config, platform=..., processes=...,
+    # waypoint_margin_m=...)
     generator: str = ""
     summary: str = ""  # one line for listings
 
@@ -81,8 +82,9 @@ class EnvSpec:
         and refuses both."""
         if self.kind == "procedural":
             if track is not None or tracks is not None:
-                raise ValueError(f"{self.id} draws its own tracks; it takes num_variants and "
-                                 f"first_seed, not track={track!r} / tracks={tracks!r}")
+                raise ValueError(f"{self.id} draws its own tracks; it takes num_variants, "
+                                 f"first_seed and waypoint_margin_m, not track={track!r} / "
+                                 f"tracks={tracks!r}")
             return []
         if self.kind == "multi_track" and track is None and tracks is None:
             return self.multi_tracks()
@@ -100,7 +102,8 @@ class EnvSpec:
 
     def world(self, track=None, tracks=None, config: TaskConfig | None = None, platform=None,
               num_variants: int | None = None, first_seed: int = 0,
-              processes: int | None = None, **task_overrides):
+              processes: int | None = None, waypoint_margin_m: float | None = None,
+              **task_overrides):
         """The TaskWorld of this spec (mjquad.world.task_world), for either backend.
 
         track/tracks: names or .yaml paths (not for procedural specs); config and
@@ -108,13 +111,17 @@ class EnvSpec:
         models/platform.yaml); num_variants, first_seed, processes: the procedural bank
         (variants are drawn once per machine and cached; processes > 1 draws the missing ones
         over that many spawned worker processes, so a script must then guard its top level
-        with `if __name__ == "__main__":`).
+        with `if __name__ == "__main__":`); waypoint_margin_m: the bank's margin beyond the
+        collision radius from the start and the waypoints to any obstacle (m, finite, >= 0;
+        None: the family's default, mjquad.track.clearances.PROCEDURAL_WAYPOINT_MARGIN_M).
         """
         config = self.task_config(config, **task_overrides)
         if self.kind != "procedural":
-            if num_variants is not None or first_seed != 0 or processes is not None:
-                raise ValueError(f"{self.id} flies fixed tracks; num_variants, first_seed and "
-                                 f"processes are for the procedural families")
+            if (num_variants is not None or first_seed != 0 or processes is not None
+                    or waypoint_margin_m is not None):
+                raise ValueError(f"{self.id} flies fixed tracks; num_variants, first_seed, "
+                                 f"processes and waypoint_margin_m are for the procedural "
+                                 f"families")
             from mjquad.world.task_world import load_task_world
 
             return load_task_world(self.tracks(track, tracks), config, platform)
@@ -125,7 +132,7 @@ class EnvSpec:
         module = importlib.import_module(f"mjquad.world.{module_name}")
         count = module.DEFAULT_NUM_VARIANTS if num_variants is None else int(num_variants)
         return getattr(module, function)(count, int(first_seed), config, platform=platform,
-                                         processes=processes)
+                                         processes=processes, waypoint_margin_m=waypoint_margin_m)
 
 
 def _family_specs(version: str) -> list[EnvSpec]:
