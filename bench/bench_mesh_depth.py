@@ -49,7 +49,10 @@ def parse_args():
                              "so a machine without libigl can measure a world imported elsewhere")
     parser.add_argument("--import-only", action="store_true",
                         help="import the world into --user-dir and stop")
-    return parser.parse_args()
+    args = parser.parse_args()
+    if args.import_only and args.user_dir is None:
+        parser.error("--import-only needs --user-dir (where the imported world is kept)")
+    return args
 
 
 def forest_as_obj(path: Path, sections: int) -> int:

@@ -85,7 +85,8 @@ def test_a_margin_is_a_cache_folder_of_its_own(env):
 @pytest.mark.parametrize("env_id", ["MjQuad-ForestRandom-v0", "MjQuad-MixedRandom-v1",
                                     "MjQuad-MixedTurns-v1"])
 @pytest.mark.parametrize("margin, shown", [(-0.1, "-0.1"), (math.nan, "nan"),
-                                           (math.inf, "inf"), ("wide", "'wide'")])
+                                           (math.inf, "inf"), ("wide", "'wide'"),
+                                           ("0.5", "'0.5'")])
 def test_a_bad_margin_is_refused_by_name(env_id, margin, shown):
     with pytest.raises(ValueError, match=rf"waypoint_margin_m must be a finite number >= 0 "
                                          rf"\(m\), got {shown}$"):

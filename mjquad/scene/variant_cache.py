@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
+import numbers
 import os
 import warnings
 from concurrent.futures import ProcessPoolExecutor
@@ -55,14 +56,12 @@ def with_waypoint_margin(distribution, waypoint_margin_m: float | None):
     two folders for one bank. ValueError unless it is a finite number >= 0 (m)."""
     if waypoint_margin_m is None:
         return distribution
-    try:
-        margin = float(waypoint_margin_m)
-    except (TypeError, ValueError):
-        margin = math.nan
-    if isinstance(waypoint_margin_m, bool) or not math.isfinite(margin) or margin < 0:
+    is_number = isinstance(waypoint_margin_m, numbers.Real) and not isinstance(waypoint_margin_m,
+                                                                                bool)
+    if not (is_number and math.isfinite(waypoint_margin_m) and waypoint_margin_m >= 0):
         raise ValueError(f"waypoint_margin_m must be a finite number >= 0 (m), got "
                          f"{waypoint_margin_m!r}")
-    return dataclasses.replace(distribution, waypoint_margin_m=margin)
+    return dataclasses.replace(distribution, waypoint_margin_m=float(waypoint_margin_m))
 
 
 def through_cache(path: Path, load, draw, save):
