@@ -11,7 +11,7 @@ So the backend keeps the pooled depth next to each stored checkpoint state, (N, 
 hands begin_episodes a 144-ray array in which every ray of a block carries the block's pooled
 distance: min-pooling it returns the stored values exactly.
 
-The write mask and the checkpoint pick mirror mjquad.task.checkpoints (record_checkpoints and
+The row write and the checkpoint pick mirror mjquad.task.checkpoints (record_checkpoints and
 sample_episode_starts); tests/test_env_mjx.py checks the looked-up start depths against a cast.
 """
 
@@ -20,7 +20,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from mjquad.task.checkpoints import checkpoint_write_mask, checkpoint_writes
+from mjquad.task.checkpoints import checkpoint_writes, write_store_rows
 from mjquad.task.observation import DEPTH_GRID_SIZE, DEPTH_POOL_SIZE, POOLED_GRID_SIZE
 
 # Block of each ray of the row-major 12 x 12 grid in the row-major 4 x 4 pooled grid. (144,)
@@ -46,11 +46,8 @@ def record_checkpoint_depths(store_depths_m, track_id, checkpoint_index, store_u
     store_depths_m: (N, T, C, 16); track_id, checkpoint_index (-1: none): (N,) int;
     store_uniform: (N,); allowed: bool (N,). Returns the updated (N, T, C, 16).
     """
-    num_tracks, num_checkpoints = store_depths_m.shape[1:3]
     write = checkpoint_writes(checkpoint_index, store_uniform, store_probability, allowed)
-    mask = checkpoint_write_mask(write, track_id, checkpoint_index, num_tracks, num_checkpoints,
-                                 jnp)
-    return jnp.where(mask[..., None], pooled_m[:, None, None, :], store_depths_m)
+    return write_store_rows(store_depths_m, pooled_m, write, track_id, checkpoint_index, jnp)
 
 
 def start_depths(track_start_m, checkpoint_depths_m, track_id, checkpoint_index,

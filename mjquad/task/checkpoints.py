@@ -105,15 +105,23 @@ def checkpoint_writes(checkpoint_index, store_uniform, store_probability: float,
     return (checkpoint_index >= 0) & (store_uniform < store_probability) & allowed
 
 
-def checkpoint_write_mask(write, track_id, checkpoint_index, num_tracks: int,
-                          num_checkpoints: int, xp=np):
-    """The store rows a step writes, (N, T, C) bool: row [env, track_id, checkpoint_index] where
-    `write` (N,). A masked write over the rows keeps a jitted, vmapped step free of scatters."""
-    return (
-        write[:, None, None]
-        & (xp.arange(num_tracks)[None, :, None] == track_id[:, None, None])
-        & (xp.arange(num_checkpoints)[None, None, :] == checkpoint_index[:, None, None])
-    )
+def write_store_rows(stored, current, write, track_id, checkpoint_index, xp=np):
+    """stored (N, T, C, ...) with row [env, track_id, checkpoint_index] set to current (N, ...)
+    where `write` (N,); the given array is left as it was. Each environment touches its one row
+    (the row of checkpoint 0 keeps its value where nothing is written), so a step costs O(N)
+    rather than the size of the store: with JAX a scatter of one row per environment, which
+    jits and vmaps, where a masked select would rewrite all T x C rows every step (the store is
+    most of an MJX env's state; README "Benchmarks")."""
+    rows = (xp.arange(write.shape[0]), track_id, xp.maximum(checkpoint_index, 0))
+    kept = stored[rows]  # (N, ...)
+    flag = write.reshape(write.shape + (1,) * (kept.ndim - 1))
+    updated = xp.where(flag, current, kept).astype(stored.dtype)
+    if xp is np:
+        stored = stored.copy()
+        stored[rows] = updated
+        return stored
+    # Every env owns its row: the indices are unique, and sorted by env.
+    return stored.at[rows].set(updated, unique_indices=True, indices_are_sorted=True)
 
 
 def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store_uniform,
@@ -127,12 +135,12 @@ def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store
     Returns the updated store; the given one is left as it was, except with in_place (NumPy
     only), which writes into the given arrays and returns them (no copy of the whole store).
 
-    With NumPy each environment rewrites one row of its store, [env, track, checkpoint] (the row
-    of checkpoint 0 keeps its value where nothing is stored), so a step costs O(N) rather than the
-    size of the store; with JAX it is a masked write over the store, which jits and vmaps.
+    Each environment rewrites one row of its store, [env, track, checkpoint] (write_store_rows).
     """
     write = checkpoint_writes(checkpoint_index, store_uniform, store_probability, allowed)
-    if xp is np and in_place:
+    if in_place and xp is not np:
+        raise ValueError(f"record_checkpoints: in_place=True needs NumPy arrays, got xp={xp}")
+    if in_place:
         # Only the rows written change; each env owns its row, so no two writes meet.
         envs = np.flatnonzero(write)
         rows = (envs, np.asarray(track_id)[envs], np.asarray(checkpoint_index)[envs])
@@ -140,26 +148,9 @@ def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store
         def put(stored, current):
             stored[rows] = np.asarray(current)[envs]
             return stored
-    elif xp is np:
-        rows = (np.arange(write.shape[0]), track_id, np.maximum(checkpoint_index, 0))
-
-        def put(stored, current):
-            kept = stored[rows]  # (N, ...)
-            flag = write.reshape(write.shape + (1,) * (kept.ndim - 1))
-            updated = stored if in_place else stored.copy()
-            updated[rows] = np.where(flag, current, kept)
-            return updated
     else:
-        if in_place:
-            raise ValueError(f"record_checkpoints: in_place=True needs NumPy arrays, got xp={xp}")
-        # Under vmap each call holds one environment's store.
-        num_tracks, num_checkpoints = store.next_waypoint.shape[1:]
-        mask = checkpoint_write_mask(write, track_id, checkpoint_index, num_tracks,
-                                     num_checkpoints, xp)
-
         def put(stored, current):
-            flag = mask.reshape(mask.shape + (1,) * (stored.ndim - 3))
-            return xp.where(flag, current.reshape(current.shape[:1] + (1, 1) + current.shape[1:]), stored)
+            return write_store_rows(stored, current, write, track_id, checkpoint_index, xp)
 
     return CheckpointStore(
         position_m=put(store.position_m, position_m),
