@@ -2,7 +2,8 @@
 of 30 runs on its track) still finishes its track in at least 90 % of 30 evaluation runs and keeps
 at least 90 % of its mean speed, so that a change of the task, the observation or the physics
 that breaks or slows one of them cannot land unnoticed. The speed-capped generalizing policy is
-held the same way on three shipped forests it never trained on."""
+held the same way on three shipped forests it never trained on, and the minimum-time RL
+baselines of the racing tracks on theirs."""
 
 import pytest
 
@@ -27,6 +28,10 @@ RANDOMIZED_FOREST_0_MEAN_SPEED_MPS = 13.74
 # has never seen: `mjquad eval --policy policies/mixed_random.cap15.npz --track <track> --runs 10`
 # (the runs of the test below) gave 10/10 on each at these mean speeds when it shipped.
 GENERALIZING_CAP15_MEAN_SPEED_MPS = {"forest_0": 6.37, "forest_1": 6.49, "forest_3": 6.27}
+# policies/<track>.privileged.npz (minimum-time RL, JAX PPO on -v1 with the success-gated limit),
+# `mjquad eval --policy policies/<track>.privileged.npz --track <track> --runs 30` when they
+# shipped: 30/30 each at these mean speeds; the test below flies the first 10 of those runs.
+RACING_MIN_TIME_RL_MEAN_SPEED_MPS = {"racing_0": 11.50, "racing_2": 10.64, "racing_3": 4.76}
 
 
 def assert_keeps_90_percent(summary, shipped_mean_speed_mps: float, track: str):
@@ -58,3 +63,11 @@ def test_randomization_trained_forest_0_policy_keeps_its_speed_under_its_trainin
 def test_capped_generalizing_policy_flies_unseen_shipped_forests(track):
     summary = evaluate(str(policies_dir() / "mixed_random.cap15.npz"), track, runs=10, nthread=2).summary
     assert_keeps_90_percent(summary, GENERALIZING_CAP15_MEAN_SPEED_MPS[track], track)
+
+
+@pytest.mark.parametrize("track", sorted(RACING_MIN_TIME_RL_MEAN_SPEED_MPS))
+def test_racing_minimum_time_rl_baseline_keeps_its_success_and_speed(track):
+    summary = evaluate(str(policies_dir() / f"{track}.privileged.npz"), track, runs=10,
+                       nthread=2).summary
+    assert summary.runs == 10
+    assert_keeps_90_percent(summary, RACING_MIN_TIME_RL_MEAN_SPEED_MPS[track], track)
