@@ -19,6 +19,12 @@ memory traffic of the state rather than by arithmetic.
 
   python bench/profile_mjx.py --envs 16384 65536 --ppo-envs 16384      # the GPU profile
   python bench/profile_mjx.py --envs 64 --steps 3 --ppo-envs 64 --repeats 1   # a CPU check
+  python bench/profile_mjx.py --envs 16384 65536 --ppo-envs 0 --fixed-checkpoints
+
+--fixed-checkpoints profiles the same env with the checkpoint store taken out, as the procedural
+IDs run (TaskWorld.fixed_checkpoints: starts from the initial hovers, nothing recorded): the
+step without the store's 7.6 kB per env, its writes and its gathers. Beside the default profile
+it tells whether the store is what the task math and the auto-reset pay for at large batches.
 
 Every figure is also printed as one JSON line (bench/bench_json.py).
 """
@@ -26,6 +32,7 @@ Every figure is also printed as one JSON line (bench/bench_json.py).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import jax
@@ -33,7 +40,7 @@ import jax.numpy as jnp
 
 from bench_json import emit_figure, jax_device
 from bench_mjx_env import repeat_keys, shown_tracks, state_bytes, versions
-from mjquad.backends.mjx import make_env
+from mjquad.backends.mjx import MjxQuadEnv, make_env
 from mjquad.backends.mjx_start_depths import record_checkpoint_depths
 from mjquad.quad.controller import normalized_to_ctbr
 from mjquad.task.step import task_step
@@ -52,6 +59,9 @@ def parse_args():
     parser.add_argument("--track", default=None, help="track of the ID's scene (default: its _0)")
     parser.add_argument("--repeats", type=int, default=2, help="timed runs (the best is kept)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--fixed-checkpoints", action="store_true",
+                        help="take the checkpoint store out of the env (starts from the initial "
+                             "hovers, nothing recorded), as the procedural IDs run")
     return parser.parse_args()
 
 
@@ -241,7 +251,11 @@ def main():
     print(f"device: {jax.devices()[0].device_kind} ({jax.default_backend()})")
     print(versions())
     env = make_env(args.env_id, track=args.track)
-    print(f"env: {args.env_id}, tracks {shown_tracks(env.track_names)}, depth rays: {env.depth_caster}, "
+    name = args.env_id
+    if args.fixed_checkpoints:
+        env = MjxQuadEnv((), world=dataclasses.replace(env.world, fixed_checkpoints=True))
+        name += ".fixed_checkpoints"
+    print(f"env: {name}, tracks {shown_tracks(env.track_names)}, depth rays: {env.depth_caster}, "
           f"{env.config.physics_substeps} substeps; {args.steps} iterations a piece, best of "
           f"{args.repeats}")
     columns = ENV_PIECES + ("rest", "whole step")
@@ -252,10 +266,10 @@ def main():
         ns = row["per_step_ns"]
         print(f"{num_envs:>8d}  " + "  ".join(f"{ns[name]:>12.2f}" for name in columns)
               + f"  {row['state_bytes_per_env']:>12.0f}", flush=True)
-        for name in columns:
-            emit_figure(f"profile.env.{args.env_id}.n{num_envs}.{name.replace(' ', '_')}",
-                        ns[name], "ns/env-step", device)
-        emit_figure(f"profile.env.{args.env_id}.n{num_envs}.state_bytes",
+        for piece in columns:
+            emit_figure(f"profile.env.{name}.n{num_envs}.{piece.replace(' ', '_')}",
+                        ns[piece], "ns/env-step", device)
+        emit_figure(f"profile.env.{name}.n{num_envs}.state_bytes",
                     row["state_bytes_per_env"], "bytes/env", device)
     if args.ppo_envs:
         row = profile_ppo(env, args.ppo_envs, args.repeats, args.seed)
@@ -263,9 +277,9 @@ def main():
         total = seconds["whole update"]
         print(f"PPO, {args.ppo_envs} envs x 32 steps = {row['steps_per_update']} env-steps "
               f"per update:")
-        for name, value in seconds.items():
-            print(f"  {name:>16}: {value * 1e3:9.2f} ms  ({value / total:6.1%} of the update)")
-            emit_figure(f"profile.ppo.{args.env_id}.n{args.ppo_envs}.{name.replace(' ', '_')}",
+        for piece, value in seconds.items():
+            print(f"  {piece:>16}: {value * 1e3:9.2f} ms  ({value / total:6.1%} of the update)")
+            emit_figure(f"profile.ppo.{name}.n{args.ppo_envs}.{piece.replace(' ', '_')}",
                         value * 1e3, "ms/update", device)
         print(f"  whole update: {row['steps_per_update'] / total:.4g} env-steps/s")
 
