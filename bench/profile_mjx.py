@@ -13,9 +13,9 @@ rollout (env steps with policy inference), policy inference alone (the policy me
 heads per step, as the rollout runs them), GAE, the SGD epochs (4 x 16 minibatches of loss,
 gradient and Adam) and the whole update (the trainer's compiled update).
 
-The state's bytes per environment are printed beside the figures: an env step reads and writes
-the whole state (the auto-reset selects every leaf), so at large batches the step is bound by
-memory traffic of the state rather than by arithmetic.
+The state's bytes per environment are printed beside the figures: the auto-reset selects every
+leaf of the state but the checkpoint store, which the task writes one row per env and the reset
+reads one row of; the store is 7.6 of the 10.9 kB per env of the forest.
 
   python bench/profile_mjx.py --envs 16384 65536 --ppo-envs 16384      # the GPU profile
   python bench/profile_mjx.py --envs 64 --steps 3 --ppo-envs 64 --repeats 1   # a CPU check

@@ -1,5 +1,6 @@
 """The faster task math gives the same numbers: the O(N) checkpoint-store write (NumPy copy, NumPy
-in place, JAX jit) equals the whole-store masked write, the gather-based depth pooling equals
+in place, JAX jit, and jit(vmap) of one env per call as the MJX env runs it) equals the
+whole-store masked write, the gather-based depth pooling equals
 block-by-block pooling, the compiled closest path point and depth pooling (task_math.c) equal
 their NumPy expressions bit for bit (NaN inputs, empty search ranges and ties included), and a
 batched CPU rollout with the compiled paths (the line-of-sight walk, the SDF lookups, task_math.c)
@@ -115,6 +116,17 @@ def test_row_writes_equal_the_masked_write_copy_in_place_and_jit():
                     *[jnp.asarray(a) if i != 3 else a for i, a in enumerate(args)])
     for got, expected in zip(on_jax, want):
         np.testing.assert_allclose(np.asarray(got), expected, rtol=1e-6)  # float32 on JAX
+    # As the MJX env calls it: one environment per call (a store of N = 1), jit(vmap)-ed.
+    def one_env(stored, *per_env):
+        one = [a[None] for a in per_env]
+        written_one = record_checkpoints(jax.tree_util.tree_map(lambda a: a[None], stored),
+                                         *one[:3], 0.5, *one[3:], xp=jnp)
+        return jax.tree_util.tree_map(lambda a: a[0], written_one)
+
+    vmapped = jax.jit(jax.vmap(one_env))(jax.tree_util.tree_map(jnp.asarray, store),
+                                         *[jnp.asarray(a) for i, a in enumerate(args) if i != 3])
+    for got, expected in zip(vmapped, want):
+        np.testing.assert_allclose(np.asarray(got), expected, rtol=1e-6)
     in_place = record_checkpoints(store, *args, in_place=True)
     for got, expected, before in zip(in_place, want, store):
         assert got is before

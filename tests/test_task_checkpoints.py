@@ -13,7 +13,6 @@ from mjquad.task.checkpoints import (
     pick_enabled,
     record_checkpoints,
     sample_episode_starts,
-    write_store_rows,
 )
 from mjquad.task.tracks import TrackBankError, build_track_bank
 from mjquad.track import list_tracks
@@ -124,35 +123,6 @@ def test_store_probability_is_ten_percent_with_seeded_uniforms():
         np.tile([4.0, 0, 0], (num_envs, 1)), np.zeros((num_envs, 3)),
         np.full((num_envs, 4), 2000.0), np.zeros(num_envs, np.int32))
     np.testing.assert_array_equal(crashed.position_m, store.position_m)
-
-
-def test_store_row_write_changes_one_row_per_writing_env_alike_in_numpy_jax_and_vmap():
-    jnp = pytest.importorskip("jax.numpy")
-    import jax
-
-    # 4 envs, 2 tracks, 3 checkpoints, 2 values per row; every entry distinct.
-    stored = np.arange(4 * 2 * 3 * 2, dtype=np.float32).reshape(4, 2, 3, 2)
-    current = -np.arange(1, 9, dtype=np.float32).reshape(4, 2)
-    write = np.array([True, False, True, False])
-    track_id = np.array([1, 0, 0, 1], np.int32)
-    checkpoint = np.array([2, -1, 0, 1], np.int32)  # env 1 passed none: -1
-    expected = stored.copy()
-    expected[0, 1, 2] = [-1.0, -2.0]
-    expected[2, 0, 0] = [-5.0, -6.0]
-    np_result = write_store_rows(stored, current, write, track_id, checkpoint)
-    np.testing.assert_array_equal(np_result, expected)
-    np.testing.assert_array_equal(stored, np.arange(48, dtype=np.float32).reshape(4, 2, 3, 2))
-    jax_result = write_store_rows(jnp.asarray(stored), jnp.asarray(current), jnp.asarray(write),
-                                  jnp.asarray(track_id), jnp.asarray(checkpoint), jnp)
-    np.testing.assert_array_equal(np.asarray(jax_result), expected)
-
-    # As the MJX env calls it: one env per call (N = 1), vmapped and jitted.
-    def one_env(s, c, w, t, k):
-        return write_store_rows(s[None], c[None], w[None], t[None], k[None], jnp)[0]
-
-    vmapped = jax.jit(jax.vmap(one_env))(*map(jnp.asarray, (stored, current, write, track_id,
-                                                            checkpoint)))
-    np.testing.assert_array_equal(np.asarray(vmapped), expected)
 
 
 def test_reset_from_checkpoint_half_the_time_uniformly_over_checkpoints():
