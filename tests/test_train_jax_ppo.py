@@ -123,7 +123,7 @@ def test_episode_mean_speed_is_the_mean_of_the_per_step_speed():
 
     zeros = jnp.zeros(2)
     episodes = EpisodeTracker(zeros, zeros, {}, zeros)
-    log_sums = JaxPPO._empty_log_sums({"speed_mps": 0.0})
+    log_sums = JaxPPO._empty_log_sums({"speed_mps": 0.0}, {})
     # Env 0 flies 2, 4 and 9 m/s and ends at the third step; env 1 flies 1 m/s throughout.
     for speeds, done in (([2.0, 1.0], [0.0, 0.0]), ([4.0, 1.0], [0.0, 0.0]), ([9.0, 1.0], [1.0, 0.0])):
         state = SimpleNamespace(reward=zeros, metrics={"speed_mps": jnp.asarray(speeds)})
@@ -132,3 +132,33 @@ def test_episode_mean_speed_is_the_mean_of_the_per_step_speed():
     assert float(log_sums["episode/mean_speed_mps"]) == 5.0  # (2 + 4 + 9) / 3
     assert float(log_sums["episode/speed_mps"]) == 9.0  # the last step's value, as before
     np.testing.assert_allclose(np.asarray(episodes.speed_sum), [0.0, 3.0])
+
+
+def test_track_start_success_counts_only_the_episodes_that_started_at_the_track_start():
+    from types import SimpleNamespace
+
+    import jax.numpy as jnp
+
+    from mjquad_train.jax_ppo import EpisodeTracker, JaxPPO
+    from mjquad_train.logging import chunk_scalars
+
+    zeros = jnp.zeros(4)
+    episodes = EpisodeTracker(zeros, zeros, {}, zeros)
+    log_sums = JaxPPO._empty_log_sums({"success": 0.0}, {"from_checkpoint": 0.0})
+    # Four envs end an episode each: envs 0 and 1 started from a checkpoint and succeed; env 2
+    # started at the track's start and succeeds, env 3 started there and fails. Then env 2 ends a
+    # second, failed episode that started from a checkpoint.
+    steps = (([1.0, 1.0, 1.0, 0.0], [1.0, 1.0, 1.0, 1.0], [1.0, 1.0, 0.0, 0.0]),
+             ([0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 1.0, 0.0]))
+    for success, done, from_checkpoint in steps:
+        state = SimpleNamespace(reward=zeros, metrics={"success": jnp.asarray(success)})
+        episodes, log_sums = JaxPPO._track_episodes(
+            episodes, log_sums, state, jnp.asarray(done), jnp.asarray(from_checkpoint)
+        )
+    scalars = chunk_scalars({name: np.asarray(value)[None] for name, value in log_sums.items()})
+    assert scalars["episode/count"] == 5.0
+    assert scalars["episode/success"] == 3.0 / 5.0
+    assert scalars["track_start/count"] == 2.0
+    assert scalars["track_start/success"] == 0.5  # env 2's first episode of envs 2 and 3
+    # An env without the flag (the point-reach toy) logs no track_start/ scalars.
+    assert "track_start/count" not in JaxPPO._empty_log_sums({"success": 0.0}, {})

@@ -130,6 +130,7 @@ def test_cli_population_on_mjx_writes_one_policy_per_track(tmp_path):
     assert resolved["env_kwargs"] == {"tracks": ["forest_0", "forest_1"], "observation": "privileged"}
     header = (run_dir / "progress.csv").read_text().splitlines()[0].split(",")
     assert "forest_1/episode/success" in header and "forest_1/episode/mean_speed_mps" in header
+    assert "track_start/success" in header and "forest_1/track_start/success" in header  # the MJX env's flag
     for run, track in enumerate(("forest_0", "forest_1")):
         policy = Policy.load(run_dir / "policies" / f"{track}.npz")
         assert policy.metadata["track"] == track and policy.metadata["run"] == run

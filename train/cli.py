@@ -47,8 +47,8 @@ DEFAULT_ENV_ID = "MjQuad-Forest-v0"
 
 TRAINERS = ("jax", "sb3")
 # Per-run scalars logged for each run of a population (--set num_runs=R), as "<track>/<name>".
-POPULATION_SCALARS = ("episode/return", "episode/success", "episode/waypoints_passed", "episode/mean_speed_mps",
-                      "curriculum/speed_limit_mps")
+POPULATION_SCALARS = ("episode/return", "episode/success", "track_start/success", "episode/waypoints_passed",
+                      "episode/mean_speed_mps", "curriculum/speed_limit_mps")
 # JAX PPO config fields newer than some checkpoints, at the defaults those were trained with.
 JAX_FIELDS_ADDED_LATER = {"speed_gate_success": 0.0, "speed_gate_window": 8, "speed_gate_fallback": 0.0}
 # Env steps between evaluation flights: about a dozen per run of each trainer's usual budget.

@@ -168,6 +168,7 @@ class EpisodeTracker(NamedTuple):
     speed_sum: jax.Array  # (N,) sum of the per-step metric "speed_mps" (0 without one), m/s
 
 SPEED_METRIC = "speed_mps"
+FROM_CHECKPOINT_INFO = "from_checkpoint"  # env info: 1 where the episode started from a stored checkpoint
 
 
 class TrainState(NamedTuple):
@@ -363,7 +364,9 @@ class JaxPPO:
             terminal_value = networks.value(params["value"], terminal_obs_norm, cfg.activation)
             terminated = next_state.terminated.astype(jnp.float32)
             done = jnp.maximum(terminated, next_state.truncated.astype(jnp.float32))
-            episodes, log_sums = self._track_episodes(episodes, log_sums, next_state, done)
+            episodes, log_sums = self._track_episodes(
+                episodes, log_sums, next_state, done, env_state.info.get(FROM_CHECKPOINT_INFO)
+            )
             rollout_stats = update_stats(rollout_stats, env_state.obs)
             transition = Transition(
                 obs_norm, action, log_prob, value, cfg.reward_scale * next_state.reward.astype(jnp.float32),
@@ -371,7 +374,7 @@ class JaxPPO:
             )
             return (next_state, episodes, rollout_stats, log_sums, rng), transition
 
-        log_sums = self._empty_log_sums(state.env_state.metrics)
+        log_sums = self._empty_log_sums(state.env_state.metrics, state.env_state.info)
         carry = (state.env_state, state.episodes, init_stats(self.obs_size), log_sums, state.rng)
         (env_state, episodes, rollout_stats, log_sums, rng), transitions = jax.lax.scan(
             step, carry, None, length=cfg.num_steps
@@ -381,20 +384,26 @@ class JaxPPO:
         return state, transitions, last_value, rollout_stats, log_sums
 
     @staticmethod
-    def _empty_log_sums(metrics):
+    def _empty_log_sums(metrics, info):
         sums = {"episode/count": jnp.zeros(()), "episode/return": jnp.zeros(()), "episode/length": jnp.zeros(())}
         sums.update({f"episode/{name}": jnp.zeros(()) for name in metrics})
         if SPEED_METRIC in metrics:
             sums["episode/mean_speed_mps"] = jnp.zeros(())
+        if FROM_CHECKPOINT_INFO in info and "success" in metrics:
+            sums.update({"track_start/count": jnp.zeros(()), "track_start/success": jnp.zeros(())})
         return sums
 
     @staticmethod
-    def _track_episodes(episodes: EpisodeTracker, log_sums, next_state, done):
+    def _track_episodes(episodes: EpisodeTracker, log_sums, next_state, done, from_checkpoint=None):
         """Add this step to the running episodes; move finished ones into the log sums.
 
         Reward terms are summed over the episode; other metrics (success, speed, waypoints) are
         the value reported at the episode's last step; "episode/mean_speed_mps" is the mean of the
         per-step speed over the episode (the speed study's training speed, README "Speed").
+        from_checkpoint ((N,), the flag of the episodes this step belongs to): "track_start/success"
+        counts only the episodes that started at the track's start, so it is a full-track success
+        rate, the one evaluation measures, where "episode/success" also counts the episodes that
+        started from a stored checkpoint partway along the path and flew only the rest of it.
         """
         episode_return = episodes.episode_return + next_state.reward
         length = episodes.length + 1.0
@@ -406,6 +415,10 @@ class JaxPPO:
         log_sums["episode/count"] += done.sum()
         log_sums["episode/return"] += (episode_return * done).sum()
         log_sums["episode/length"] += (length * done).sum()
+        if "track_start/count" in log_sums:
+            from_start = done * (1.0 - from_checkpoint)
+            log_sums["track_start/count"] += from_start.sum()
+            log_sums["track_start/success"] += (next_state.metrics["success"] * from_start).sum()
         for name, value in next_state.metrics.items():
             finished_value = terms[name] if _is_reward_term(name) else value
             log_sums[f"episode/{name}"] += (finished_value * done).sum()

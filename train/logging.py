@@ -18,16 +18,18 @@ def chunk_scalars(log: dict) -> dict:
     """Reduce a JAX PPO chunk log ({name: (K,)}) to scalars.
 
     Episode sums are divided by the number of episodes that ended in the chunk (NaN when none
-    ended, so the CSV keeps its columns); loss diagnostics are averaged; the learning rate and the
+    ended, so the CSV keeps its columns), and "track_start/" sums by the number of those that
+    started at the track's start ("track_start/count"); loss diagnostics are averaged; the learning rate and the
     speed gate's curriculum/* are the chunk's last (with R runs, the mean of the runs' last).
     """
     scalars = {}
-    count = float(np.sum(log.get("episode/count", 0.0)))
+    counts = {prefix: float(np.sum(log.get(f"{prefix}/count", 0.0))) for prefix in ("episode", "track_start")}
     for name, values in log.items():
-        if name == "episode/count":
-            scalars[name] = count
-        elif name.startswith("episode/"):
-            scalars[name] = float(np.sum(values)) / count if count > 0 else float("nan")
+        prefix = name.split("/", 1)[0]
+        if prefix in counts and name == f"{prefix}/count":
+            scalars[name] = counts[prefix]
+        elif prefix in counts:
+            scalars[name] = float(np.sum(values)) / counts[prefix] if counts[prefix] > 0 else float("nan")
         elif name == "learning_rate" or name.startswith("curriculum/"):
             scalars[name] = float(np.mean(np.asarray(values)[..., -1]))  # (K,), or (R, K) with R runs
         else:
