@@ -2,7 +2,8 @@
 of 30 runs on its track) still finishes its track in at least 90 % of 30 evaluation runs and keeps
 at least 90 % of its mean speed, so that a change of the task, the observation or the physics
 that breaks or slows one of them cannot land unnoticed. The speed-capped generalizing policy is
-held the same way on three shipped forests it never trained on, and the minimum-time RL
+held the same way on three shipped forests it never trained on, the long-schedule one on forest_0
+and office_0, and the minimum-time RL
 baselines of the racing tracks on theirs."""
 
 import pytest
@@ -14,12 +15,12 @@ from mjquad.paths import policies_dir
 # Mean speed (m/s) of each shipped policy over the 30 runs of the test below, as measured when it
 # shipped (`mjquad eval --policy policies/<track>.npz --track <track> --runs 30` flies the same
 # runs); a change that slows a policy by more than 10 % fails below. Raise these when faster ones
-# ship. The tracks whose shipped attempt is at 0 % (office_3, racing_2, racing_3,
-# obstacle_course_2) are not here.
+# ship. The tracks whose shipped attempt is at 0 % (office_3, racing_3, obstacle_course_2) are
+# not here.
 SHIPPED_MEAN_SPEED_MPS = {
     "forest_0": 17.02, "forest_1": 17.93, "forest_2": 11.43, "forest_3": 14.62,
     "office_0": 15.11, "office_1": 7.89, "office_2": 8.65,
-    "racing_0": 6.11, "racing_1": 6.84,
+    "racing_0": 6.11, "racing_1": 6.84, "racing_2": 4.63,
     "obstacle_course_0": 6.30, "obstacle_course_1": 7.46, "obstacle_course_3": 8.67,
 }
 # forest_0.randomized.npz under its training randomization, `mjquad eval --runs 30` when it shipped.
@@ -28,6 +29,10 @@ RANDOMIZED_FOREST_0_MEAN_SPEED_MPS = 13.74
 # has never seen: `mjquad eval --policy policies/mixed_random.cap15.npz --track <track> --runs 10`
 # (the runs of the test below) gave 10/10 on each at these mean speeds when it shipped.
 GENERALIZING_CAP15_MEAN_SPEED_MPS = {"forest_0": 6.37, "forest_1": 6.49, "forest_3": 6.27}
+# policies/mixed_random.800m.npz (the generalizing recipe with an 800M-step schedule), trained on
+# procedural mixed worlds only: `mjquad generalize --tracks forest_0 office_0 --track-runs 30`
+# gave 30/30 on each at these mean speeds when it shipped (README, Generalization).
+GENERALIZING_800M_MEAN_SPEED_MPS = {"forest_0": 13.12, "office_0": 14.25}
 # policies/<track>.privileged.npz (minimum-time RL, JAX PPO on -v1 with the success-gated limit),
 # `mjquad eval --policy policies/<track>.privileged.npz --track <track> --runs 30` when they
 # shipped: 30/30 each at these mean speeds; the test below flies the first 10 of those runs.
@@ -63,6 +68,13 @@ def test_randomization_trained_forest_0_policy_keeps_its_speed_under_its_trainin
 def test_capped_generalizing_policy_flies_unseen_shipped_forests(track):
     summary = evaluate(str(policies_dir() / "mixed_random.cap15.npz"), track, runs=10, nthread=2).summary
     assert_keeps_90_percent(summary, GENERALIZING_CAP15_MEAN_SPEED_MPS[track], track)
+
+
+@pytest.mark.parametrize("track", sorted(GENERALIZING_800M_MEAN_SPEED_MPS))
+def test_long_schedule_generalizing_policy_flies_unseen_shipped_tracks(track):
+    summary = evaluate(str(policies_dir() / "mixed_random.800m.npz"), track, runs=10, nthread=2).summary
+    assert summary.runs == 10
+    assert_keeps_90_percent(summary, GENERALIZING_800M_MEAN_SPEED_MPS[track], track)
 
 
 @pytest.mark.parametrize("track", sorted(RACING_MIN_TIME_RL_MEAN_SPEED_MPS))
