@@ -94,6 +94,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--total-steps", type=int, metavar="N", help="environment steps of the whole run")
     parser.add_argument("--runs-dir", type=Path, default=Path("runs"), help="parent folder of run folders (default: runs)")
     parser.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue the run in RUN_DIR from its newest checkpoint")
+    parser.add_argument("--init-policy", type=Path, metavar="POLICY",
+                        help="JAX: start a new run's policy network, log std and observation normalizer from a "
+                             "trained policy file of the same networks and observation (fine-tuning, e.g. a "
+                             "-v0 policy on the -v1 task); the value network, optimizer and schedule start fresh")
     parser.add_argument("--checkpoint-every", type=int, metavar="STEPS",
                         help="environment steps between checkpoints (default: 10,000,000; a resume keeps the run's)")
     parser.add_argument("--eval-every", type=int, metavar="STEPS",
@@ -279,6 +283,8 @@ def _write_resolved(run_dir: Path, args, config) -> None:
     resolved = {"trainer": args.trainer, "env": args.env, "env_kwargs": args.env_kwargs,
                 "config": _config_dict(config), "run": {name: getattr(args, name) for name in RUN_SETTINGS},
                 "command": _command_line(args)}
+    if getattr(args, "started_from", None) is not None:  # kept on resume, for the exported policies' metadata
+        resolved["init_policy"] = args.started_from
     if args.resume is not None:
         resolved["command"] = args.saved_run.get("command", resolved["command"])
         resolved["resumed"] = list(args.saved_run.get("resumed") or []) + [_command_line(args)]
@@ -341,12 +347,25 @@ def _env_float(key: str, value):
     return value
 
 
+def _initial_policy(path: Path, env_config: dict):
+    """The --init-policy file, refused before training if it observes another layout than the env."""
+    from mjquad.policy import Policy
+
+    policy = Policy.load(path)
+    trained, wanted = policy.env_config.get("observation"), env_config.get("observation")
+    if trained is not None and trained != wanted:
+        raise ConfigError(f"--init-policy {path}: field 'env_config.observation' = {trained!r}, but this env "
+                          f"observes {wanted!r} (--env-set observation=...)")
+    return policy
+
+
 def _policy_metadata(args, **fields) -> dict:
     """What every exported policy of the run records, snapshots and the final one alike: the env,
     the --tracks names (evaluation warns on another track), the command, plus `fields`."""
     tracks = args.env_kwargs.get("tracks")
     names = {"tracks": [Path(str(name)).stem for name in tracks]} if tracks else {}
-    return {"env_id": args.env, **names, **fields, "command": " ".join(_command_line(args))}
+    initial = {"init_policy": args.started_from} if getattr(args, "started_from", None) is not None else {}
+    return {"env_id": args.env, **names, **initial, **fields, "command": " ".join(_command_line(args))}
 
 
 def _evaluator(args, run_dir: Path, logger, final_steps: int, start_steps: int, enabled: bool = True):
@@ -363,15 +382,21 @@ def run(args) -> int:
     errors (ValueError, OSError), which `mjquad` prints as one line. A start that fails leaves no
     run folder behind."""
     created = None
+    if args.init_policy is not None and args.resume is not None:
+        raise ConfigError("--init-policy starts a new run; --resume continues one from its checkpoint: give one of them")
+    if args.init_policy is not None and args.trainer != "jax":
+        raise ConfigError(f"--init-policy is for --trainer jax, not {args.trainer!r}")
     if args.resume is not None:
         saved = read_run_config(args.resume)
         args.trainer, args.env = saved["trainer"], saved["env"]
         args.saved_run = saved
+        args.started_from = saved.get("init_policy")
         config = resolve_config(args.trainer, args.config, args.overrides, args.seed, args.total_steps, saved["config"])
         args.env_kwargs = resolve_env_kwargs(args.tracks, args.env_overrides, saved.get("env_kwargs"))
         _resolve_run_settings(args, saved.get("run") or {})
         run_dir = args.resume
     else:
+        args.started_from = str(args.init_policy) if args.init_policy is not None else None
         config = resolve_config(args.trainer, args.config, args.overrides, args.seed, args.total_steps)
         args.env_kwargs = resolve_env_kwargs(args.tracks, args.env_overrides)
         _resolve_run_settings(args, {})
@@ -457,7 +482,8 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
         ), checkpoints.folder)
         state = trainer.init(None, restored=restored)
     else:
-        state = trainer.init(jax.random.PRNGKey(config.seed))
+        initial = _initial_policy(args.init_policy, env_config) if args.init_policy is not None else None
+        state = trainer.init(jax.random.PRNGKey(config.seed), initial_policy=initial)
     if is_writer:  # only once the checkpoint (if any) matched, so a refused resume leaves the run as it was
         _write_resolved(run_dir, args, config)
         truncate_progress(run_dir, trainer.env_steps(state))

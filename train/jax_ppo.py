@@ -555,10 +555,14 @@ class JaxPPO:
         return self._chunks[length]
 
     # ----- host-side API -----
-    def init(self, rng, restored: dict | None = None) -> TrainState:
+    def init(self, rng, restored: dict | None = None, initial_policy: Policy | None = None) -> TrainState:
         """Fresh train state from a PRNG key (2,) uint32, or one continuing `restored`
         ({"params", "opt_state", "obs_stats", "update_step", "rng"} of one shard, e.g. a checkpoint;
-        with several runs every leaf has the run axis first)."""
+        with several runs every leaf has the run axis first).
+
+        initial_policy (a fresh state only): a trained Policy of this config's policy network, whose
+        layers, log std (raised to policy_std_min) and observation normalizer every run starts
+        from: fine-tuning, with a fresh value network, optimizer and schedule."""
         runs = jnp.arange(self.num_runs)
         if restored is not None:
             steps = jnp.asarray(restored["update_step"], jnp.uint32)
@@ -573,12 +577,26 @@ class JaxPPO:
             params = self._init_params(rng)
         else:  # the restored networks, not fresh ones that would be replaced
             params = jax.tree.map(jnp.asarray, restored["params"])
+        if initial_policy is not None:
+            if restored is not None:
+                raise ValueError("JaxPPO.init: an initial policy starts a fresh run, not a restored one")
+            policy_params, obs_stats = initial_policy_params(initial_policy, self.config, self.obs_size,
+                                                             self.action_size)
+            params = self._project_log_std({**params, "policy": self._for_each_run(policy_params)})
         state = self._init(self._broadcast(rng), self._broadcast(variants), self._broadcast(params))
+        if initial_policy is not None:
+            state = state._replace(obs_stats=self._broadcast(self._for_each_run(obs_stats)))
         if restored is None:
             return state
         carried = {name: restored[name] for name in ("opt_state", "obs_stats") + (("gate",) if self.gated else ())}
         carried["update_step"] = jnp.asarray(restored["update_step"], jnp.int32)
         return state._replace(**self._broadcast(carried))
+
+    def _for_each_run(self, tree):
+        """One copy of `tree` per run (a leading (R,) axis) when there are several."""
+        if self.num_runs == 1:
+            return tree
+        return jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (self.num_runs, *jnp.shape(leaf))), tree)
 
     def run_chunk(self, state: TrainState, num_updates: int | None = None):
         """Run `num_updates` (default updates_per_chunk) updates in one jitted call.
@@ -669,6 +687,37 @@ class JaxPPO:
 def first_shard(value) -> np.ndarray:
     """The first shard's slice of a leaf with a leading shard axis, as NumPy (works across hosts)."""
     return np.asarray(value.addressable_shards[0].data[0])
+
+
+def initial_policy_params(policy: Policy, config: PPOConfig, obs_size: int, action_size: int):
+    """The policy network ({"layers", "log_std"}) and the normalizer (RunningStats) of a trained
+    Policy, checked against the networks and normalization this config trains; a mismatch is a
+    ValueError that names the file and the field."""
+    expected = [obs_size, *config.policy_hidden, action_size]
+    sizes = [policy.obs_size] + [weight.shape[1] for weight, _ in policy.layers]
+    if sizes != expected:
+        raise ValueError(f"{policy.source}: field 'layer_<i>/weight': layer sizes {sizes} do not match this "
+                         f"run's policy network {expected} (observation size, policy_hidden, action size)")
+    if policy.activation != config.activation:
+        raise ValueError(f"{policy.source}: field 'activation' = {policy.activation!r}: this run trains "
+                         f"activation = {config.activation!r}")
+    if not config.normalize_obs:
+        raise ValueError(f"{policy.source}: PPOConfig field 'normalize_obs' = False: the policy's observation "
+                         "normalizer would be dropped, and its network expects normalized observations")
+    for name in ("obs_epsilon", "obs_clip"):
+        if not math.isclose(float(getattr(policy, name)), float(getattr(config, name)), rel_tol=1e-6):
+            raise ValueError(f"{policy.source}: field '{name}' = {float(getattr(policy, name))!r}: this run "
+                             f"normalizes with {name} = {getattr(config, name)!r}")
+    if not np.all(policy.action_scale == 1.0):
+        raise ValueError(f"{policy.source}: field 'action_scale' = {policy.action_scale.tolist()}: JAX PPO "
+                         "trains unscaled actions (all 1)")
+    params = {"layers": [{"weight": jnp.asarray(weight), "bias": jnp.asarray(bias)} for weight, bias in policy.layers],
+              "log_std": jnp.asarray(policy.log_std)}
+    # The statistics weigh against new batches by their count: as many observations as the
+    # policy's training saw (its env steps), so that fine-tuning does not reset them at once.
+    count = float(policy.metadata.get("env_steps") or 1.0)
+    stats = RunningStats(jnp.asarray(policy.obs_mean), jnp.asarray(policy.obs_var), jnp.asarray(count, jnp.float32))
+    return params, stats
 
 
 def policy_from_params(params, obs_stats, config: PPOConfig, env_config=None, platform_params=None, metadata=None):
