@@ -96,6 +96,12 @@ def test_cli_records_the_initial_policy_and_refuses_what_it_cannot_do(tmp_path, 
     assert "--init-policy is for --trainer jax, not 'sb3'" in capsys.readouterr().err
     assert not (tmp_path / "sb3").exists()
 
+    corrupt = tmp_path / "corrupt.npz"
+    corrupt.write_bytes(b"not a policy")
+    assert main(small + ["--runs-dir", str(tmp_path / "third"), "--init-policy", str(corrupt)]) == 2
+    assert f"{corrupt}: not a readable policy .npz file" in capsys.readouterr().err
+    assert not list((tmp_path / "third").glob("*"))  # no run folder left behind
+
     privileged = dataclasses.replace(Policy.load(start), env_config={"observation": "privileged"})
     privileged.save(tmp_path / "privileged.npz")
     with pytest.raises(ConfigError, match="privileged.npz: field 'env_config.observation' = 'privileged', "
