@@ -283,7 +283,7 @@ def _write_resolved(run_dir: Path, args, config) -> None:
     resolved = {"trainer": args.trainer, "env": args.env, "env_kwargs": args.env_kwargs,
                 "config": _config_dict(config), "run": {name: getattr(args, name) for name in RUN_SETTINGS},
                 "command": _command_line(args)}
-    if getattr(args, "started_from", None) is not None:  # kept on resume, for the exported policies' metadata
+    if args.started_from is not None:  # kept on resume, for the exported policies' metadata
         resolved["init_policy"] = args.started_from
     if args.resume is not None:
         resolved["command"] = args.saved_run.get("command", resolved["command"])
@@ -364,7 +364,7 @@ def _policy_metadata(args, **fields) -> dict:
     the --tracks names (evaluation warns on another track), the command, plus `fields`."""
     tracks = args.env_kwargs.get("tracks")
     names = {"tracks": [Path(str(name)).stem for name in tracks]} if tracks else {}
-    initial = {"init_policy": args.started_from} if getattr(args, "started_from", None) is not None else {}
+    initial = {"init_policy": args.started_from} if args.started_from is not None else {}
     return {"env_id": args.env, **names, **initial, **fields, "command": " ".join(_command_line(args))}
 
 

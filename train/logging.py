@@ -19,8 +19,9 @@ def chunk_scalars(log: dict) -> dict:
 
     Episode sums are divided by the number of episodes that ended in the chunk (NaN when none
     ended, so the CSV keeps its columns), and "track_start/" sums by the number of those that
-    started at the track's start ("track_start/count"); loss diagnostics are averaged; the learning rate and the
-    speed gate's curriculum/* are the chunk's last (with R runs, the mean of the runs' last).
+    started at the track's start ("track_start/count"); loss diagnostics are averaged; the
+    learning rate and the speed gate's curriculum/* are the chunk's last (with R runs, the mean
+    of the runs' last).
     """
     scalars = {}
     counts = {prefix: float(np.sum(log.get(f"{prefix}/count", 0.0))) for prefix in ("episode", "track_start")}
