@@ -107,3 +107,38 @@ def test_cli_records_the_initial_policy_and_refuses_what_it_cannot_do(tmp_path, 
     with pytest.raises(ConfigError, match="privileged.npz: field 'env_config.observation' = 'privileged', "
                                           "but this env observes 'depth'"):
         _initial_policy(tmp_path / "privileged.npz", {"observation": "depth"})
+
+
+def test_each_run_of_a_population_starts_from_its_own_policy():
+    first = trained_policy(env_steps=1_000)
+    second = dataclasses.replace(trained_policy(env_steps=2_000), obs_mean=np.array([-1.0, 0.0, 3.0, 0.5], np.float32),
+                                 layers=[(weight * 2.0, bias - 1.0) for weight, bias in trained_policy().layers])
+    train = make_train(dataclasses.replace(SMALL, num_runs=2), TwoVariantPointReach())
+    state = train.init(jax.random.PRNGKey(0), initial_policy=[first, second])
+    observations = np.random.default_rng(1).normal(size=(16, 4)).astype(np.float32) * 3.0
+    for run, policy in enumerate((first, second)):
+        started = train.export_policy(state, run=run)
+        np.testing.assert_array_equal(started.obs_mean, policy.obs_mean)
+        np.testing.assert_allclose(started.act(observations), policy.act(observations), rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(np.ravel(train.shard0(state)["obs_stats"].count), [1_000.0, 2_000.0])
+    assert not np.allclose(first.act(observations), second.act(observations))  # the runs do differ
+    with pytest.raises(ValueError, match="JaxPPO.init: 3 initial policies for 2 runs: give one for every run, "
+                                         "or one per run"):
+        train.init(jax.random.PRNGKey(0), initial_policy=[first, second, first])
+
+
+def test_cli_takes_one_initial_policy_per_run_or_one_for_all(tmp_path, capsys):
+    from mjquad_train.cli import _started_from_of_run, main
+
+    assert _started_from_of_run(["a.npz", "b.npz"], 1) == "b.npz"
+    assert _started_from_of_run(["a.npz"], 1) == "a.npz"  # one file for every run
+    assert _started_from_of_run("old.npz", 1) == "old.npz"  # config.yaml of a run from before the lists
+    assert _started_from_of_run(None, 0) is None
+    policy = tmp_path / "start.npz"
+    trained_policy().save(policy)
+    argv = ["--trainer", "jax", "--env", "PointReach-v0", "--set", "num_runs=2", "--set", "num_envs=8",
+            "--set", "num_steps=8", "--total-steps", "128", "--runs-dir", str(tmp_path / "runs"), "--init-policy", str(policy), str(policy), str(policy)]
+    assert main(argv) == 2
+    assert "--init-policy: 3 files for num_runs = 2: give one file for every run, or 2 (one per run, in " \
+           "--tracks order)" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists() or not list((tmp_path / "runs").iterdir())

@@ -94,10 +94,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--total-steps", type=int, metavar="N", help="environment steps of the whole run")
     parser.add_argument("--runs-dir", type=Path, default=Path("runs"), help="parent folder of run folders (default: runs)")
     parser.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue the run in RUN_DIR from its newest checkpoint")
-    parser.add_argument("--init-policy", type=Path, metavar="POLICY",
+    parser.add_argument("--init-policy", type=Path, nargs="+", metavar="POLICY",
                         help="JAX: start a new run's policy network, log std and observation normalizer from a "
                              "trained policy file of the same networks and observation (fine-tuning, e.g. a "
-                             "-v0 policy on the -v1 task); the value network, optimizer and schedule start fresh")
+                             "-v0 policy on the -v1 task); the value network, optimizer and schedule start fresh. "
+                             "One file for every run, or one per run of a population (--set num_runs)")
     parser.add_argument("--checkpoint-every", type=int, metavar="STEPS",
                         help="environment steps between checkpoints (default: 10,000,000; a resume keeps the run's)")
     parser.add_argument("--eval-every", type=int, metavar="STEPS",
@@ -348,7 +349,7 @@ def _env_float(key: str, value):
 
 
 def _initial_policy(path: Path, env_config: dict):
-    """The --init-policy file, refused before training if it observes another layout than the env."""
+    """An --init-policy file, refused before training if it observes another layout than the env."""
     from mjquad.policy import Policy
 
     policy = Policy.load(path)
@@ -359,12 +360,29 @@ def _initial_policy(path: Path, env_config: dict):
     return policy
 
 
-def _policy_metadata(args, **fields) -> dict:
+def _check_initial_policy_count(paths, num_runs: int) -> None:
+    """--init-policy takes one file for every run or one per run; refused before the run folder exists."""
+    if len(paths) not in (1, num_runs):
+        raise ConfigError(f"--init-policy: {len(paths)} files for num_runs = {num_runs}: give one file for "
+                          f"every run, or {num_runs} (one per run, in --tracks order)")
+
+
+def _started_from_of_run(started_from, run: int):
+    """The --init-policy file that run `run` started from (config.yaml keeps one path or a list
+    of one per run; a run folder from before per-run files holds a single path)."""
+    if started_from is None or isinstance(started_from, str):
+        return started_from
+    return started_from[run] if len(started_from) > 1 else started_from[0]
+
+
+def _policy_metadata(args, of_run: int = 0, **fields) -> dict:
     """What every exported policy of the run records, snapshots and the final one alike: the env,
-    the --tracks names (evaluation warns on another track), the command, plus `fields`."""
+    the --tracks names (evaluation warns on another track), the policy file that run `of_run`
+    of a population started from, the command, plus `fields`."""
     tracks = args.env_kwargs.get("tracks")
     names = {"tracks": [Path(str(name)).stem for name in tracks]} if tracks else {}
-    initial = {"init_policy": args.started_from} if args.started_from is not None else {}
+    started_from = _started_from_of_run(args.started_from, of_run)
+    initial = {"init_policy": started_from} if started_from is not None else {}
     return {"env_id": args.env, **names, **initial, **fields, "command": " ".join(_command_line(args))}
 
 
@@ -396,8 +414,12 @@ def run(args) -> int:
         _resolve_run_settings(args, saved.get("run") or {})
         run_dir = args.resume
     else:
-        args.started_from = str(args.init_policy) if args.init_policy is not None else None
         config = resolve_config(args.trainer, args.config, args.overrides, args.seed, args.total_steps)
+        args.started_from = None
+        if args.init_policy is not None:
+            _check_initial_policy_count(args.init_policy, config.num_runs)
+            paths = [str(path) for path in args.init_policy]
+            args.started_from = paths[0] if len(paths) == 1 else paths
         args.env_kwargs = resolve_env_kwargs(args.tracks, args.env_overrides)
         _resolve_run_settings(args, {})
         run_dir = None
@@ -482,7 +504,9 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
         ), checkpoints.folder)
         state = trainer.init(None, restored=restored)
     else:
-        initial = _initial_policy(args.init_policy, env_config) if args.init_policy is not None else None
+        initial = None
+        if args.init_policy is not None:
+            initial = [_initial_policy(path, env_config) for path in args.init_policy]
         state = trainer.init(jax.random.PRNGKey(config.seed), initial_policy=initial)
     if is_writer:  # only once the checkpoint (if any) matched, so a refused resume leaves the run as it was
         _write_resolved(run_dir, args, config)
@@ -526,15 +550,15 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
             save_checkpoint(state)
             clock["checkpoint_steps"] = env_steps
         if is_writer and snapshots.due(env_steps):
-            snapshot_metadata = _policy_metadata(args, env_steps=env_steps)
             if population:
                 for run, name in enumerate(variant_names):
                     snapshots.save(env_steps, trainer.export_policy(
                         state, config_of_run(state, run), platform_params,
-                        {**snapshot_metadata, "track": run_tracks[run], "run": run}, run=run), prefix=f"{name}.")
+                        _policy_metadata(args, run, env_steps=env_steps, track=run_tracks[run], run=run),
+                        run=run), prefix=f"{name}.")
             else:
                 snapshots.save(env_steps, trainer.export_policy(state, config_of_run(state, 0), platform_params,
-                                                                snapshot_metadata))
+                                                                _policy_metadata(args, env_steps=env_steps)))
         evaluator.maybe_evaluate(env_steps, lambda: trainer.export_policy(
             state, config_of_run(state, 0), platform_params, _policy_metadata(args, env_steps=env_steps)))
         if args.max_wall_s is not None and now - started > args.max_wall_s:
@@ -560,12 +584,14 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
     wall_s = time.perf_counter() - started
     save_checkpoint(state)
     if is_writer:
-        metadata = _policy_metadata(args, env_steps=trainer.env_steps(state), wall_s=wall_s,
-                                    device=str(jax.devices()[0].device_kind))
+        run_fields = {"env_steps": trainer.env_steps(state), "wall_s": wall_s,
+                      "device": str(jax.devices()[0].device_kind)}
+        metadata = _policy_metadata(args, **run_fields)
         if population:
             (run_dir / "policies").mkdir(exist_ok=True)
             for run, name in enumerate(variant_names):
-                run_metadata = {**metadata, "track": run_tracks[run], "run": run, "num_runs": config.num_runs}
+                run_metadata = _policy_metadata(args, run, **run_fields, track=run_tracks[run], run=run,
+                                                num_runs=config.num_runs)
                 trainer.export_policy(state, config_of_run(state, run), platform_params, run_metadata,
                                       run=run).save(
                     run_dir / "policies" / f"{name}.npz")

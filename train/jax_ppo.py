@@ -26,7 +26,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable, NamedTuple, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -555,14 +555,16 @@ class JaxPPO:
         return self._chunks[length]
 
     # ----- host-side API -----
-    def init(self, rng, restored: dict | None = None, initial_policy: Policy | None = None) -> TrainState:
+    def init(self, rng, restored: dict | None = None,
+             initial_policy: Policy | Sequence[Policy] | None = None) -> TrainState:
         """Fresh train state from a PRNG key (2,) uint32, or one continuing `restored`
         ({"params", "opt_state", "obs_stats", "update_step", "rng"} of one shard, e.g. a checkpoint;
         with several runs every leaf has the run axis first).
 
         initial_policy (a fresh state only): a trained Policy of this config's policy network, whose
         layers, log std (raised to policy_std_min) and observation normalizer every run starts
-        from: fine-tuning, with a fresh value network, optimizer and schedule."""
+        from, or one such Policy per run (num_runs of them: each track of a population from its
+        own policy): fine-tuning, with a fresh value network, optimizer and schedule."""
         runs = jnp.arange(self.num_runs)
         if restored is not None:
             steps = jnp.asarray(restored["update_step"], jnp.uint32)
@@ -580,17 +582,28 @@ class JaxPPO:
         if initial_policy is not None:
             if restored is not None:
                 raise ValueError("JaxPPO.init: an initial policy starts a fresh run, not a restored one")
-            policy_params, obs_stats = initial_policy_params(initial_policy, self.config, self.obs_size,
-                                                             self.action_size)
-            params = self._project_log_std({**params, "policy": self._for_each_run(policy_params)})
+            policy_params, obs_stats = self._initial_policies(initial_policy)
+            params = self._project_log_std({**params, "policy": policy_params})
         state = self._init(self._broadcast(rng), self._broadcast(variants), self._broadcast(params))
         if initial_policy is not None:
-            state = state._replace(obs_stats=self._broadcast(self._for_each_run(obs_stats)))
+            state = state._replace(obs_stats=self._broadcast(obs_stats))
         if restored is None:
             return state
         carried = {name: restored[name] for name in ("opt_state", "obs_stats") + (("gate",) if self.gated else ())}
         carried["update_step"] = jnp.asarray(restored["update_step"], jnp.int32)
         return state._replace(**self._broadcast(carried))
+
+    def _initial_policies(self, initial_policy):
+        """The policy networks and normalizers that init starts from: one Policy copied to every
+        run, or one Policy per run stacked along the run axis."""
+        policies = [initial_policy] if isinstance(initial_policy, Policy) else list(initial_policy)
+        if len(policies) not in (1, self.num_runs):
+            raise ValueError(f"JaxPPO.init: {len(policies)} initial policies for {self.num_runs} runs: "
+                             "give one for every run, or one per run")
+        trees = [initial_policy_params(policy, self.config, self.obs_size, self.action_size) for policy in policies]
+        if len(trees) == 1:
+            return self._for_each_run(trees[0])
+        return jax.tree.map(lambda *leaves: jnp.stack(leaves), *trees)
 
     def _for_each_run(self, tree):
         """One copy of `tree` per run (a leading (R,) axis) when there are several."""
