@@ -19,9 +19,9 @@ from mjquad.paths import policies_dir
 # not here.
 SHIPPED_MEAN_SPEED_MPS = {
     "forest_0": 17.02, "forest_1": 17.93, "forest_2": 11.43, "forest_3": 14.62,
-    "office_0": 15.11, "office_1": 7.89, "office_2": 8.65,
-    "racing_0": 6.11, "racing_1": 6.84, "racing_2": 4.63,
-    "obstacle_course_0": 6.30, "obstacle_course_1": 7.46, "obstacle_course_3": 8.67,
+    "office_0": 15.11, "office_1": 7.97, "office_2": 8.65,
+    "racing_0": 10.35, "racing_1": 11.33, "racing_2": 9.46,
+    "obstacle_course_0": 7.72, "obstacle_course_1": 7.57, "obstacle_course_3": 8.67,
 }
 # forest_0.randomized.npz under its training randomization, `mjquad eval --runs 30` when it shipped.
 RANDOMIZED_FOREST_0_MEAN_SPEED_MPS = 13.74
