@@ -14,8 +14,9 @@ between the smallest and the largest size, the operations whose time per env-ste
   python bench/trace_kernels.py --envs 64 128 --steps 2 --pieces task --out /tmp/t   # a CPU check
 
 --hlo also writes each piece's optimized HLO text (`<piece>.n<envs>.hlo.txt` in --out), where the
-operation names of the trace are defined. Every figure is also printed as one JSON line
-(bench/bench_json.py).
+operation names of the trace are defined, and names beside each operation the source line it
+came from (the innermost frame of its `stack_frame_id` in the HLO's stack-frame tables). Every
+figure is also printed as one JSON line (bench/bench_json.py).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from __future__ import annotations
 import argparse
 import gzip
 import json
+import re
 from collections import defaultdict
 from pathlib import Path
 
@@ -34,6 +36,7 @@ from mjquad.backends.mjx import make_env
 from profile_mjx import env_pieces
 
 OPS_THREAD = "XLA Ops"
+REPOSITORY = Path(__file__).resolve().parents[1]
 
 
 def parse_args():
@@ -84,20 +87,53 @@ def read_trace(folder: Path) -> dict:
         return json.load(stream)
 
 
-def trace_piece(body, states, key, num_steps: int, folder: Path, hlo_path: Path | None) -> dict:
-    """{operation: µs} of one traced run of `body` scanned over num_steps keys (compiled and run
-    once before the trace, so that the trace holds the run alone)."""
+def _table(hlo_text: str, title: str, pattern: str) -> dict:
+    """{id: match groups} of one of the stack-frame tables that open an HLO module's text (a line
+    `title`, then one row a line up to the next blank line)."""
+    start = hlo_text.find(f"\n{title}\n")
+    if start < 0:
+        return {}
+    block = hlo_text[start + len(title) + 2:].split("\n\n", 1)[0]
+    return {int(match.group(1)): match.groups()[1:] for match in re.finditer(pattern, block, re.M)}
+
+
+def hlo_sources(hlo_text: str) -> dict:
+    """{instruction name: "file:line function"} of the instructions of an optimized HLO text
+    that carry a stack_frame_id: the innermost frame's location (the jax.numpy line that made it).
+    Texts without the stack-frame tables give {}."""
+    files = _table(hlo_text, "FileNames", r'^(\d+) "(.*)"$')
+    functions = _table(hlo_text, "FunctionNames", r'^(\d+) "(.*)"$')
+    locations = _table(hlo_text, "FileLocations", r"^(\d+) \{file_name_id=(\d+) function_name_id=(\d+) line=(\d+)")
+    frames = _table(hlo_text, "StackFrames", r"^(\d+) \{file_location_id=(\d+)")
+    sources = {}
+    for match in re.finditer(r"^\s*(?:ROOT )?%(\S+) = .*stack_frame_id=(\d+)", hlo_text, re.M):
+        frame = frames.get(int(match.group(2)))
+        location = locations.get(int(frame[0])) if frame else None
+        if location is None:
+            continue
+        file_id, function_id, line = (int(value) for value in location)
+        sources[match.group(1)] = f"{files.get(file_id, ('?',))[0]}:{line} {functions.get(function_id, ('?',))[0]}"
+    return sources
+
+
+def trace_piece(body, states, key, num_steps: int, folder: Path, hlo_path: Path | None):
+    """({operation: µs} of one traced run of `body` scanned over num_steps keys (compiled and run
+    once before the trace, so that the trace holds the run alone), {operation: source line} of
+    its HLO where `hlo_path` is given (the text is written there), else {})."""
 
     def run(carry, key):
         return jax.lax.scan(lambda c, k: (body(c, k), None), carry, jax.random.split(key, num_steps))[0]
 
     compiled = jax.jit(run).lower(states, key).compile()
+    sources = {}
     if hlo_path is not None:
-        hlo_path.write_text(compiled.as_text())
+        text = compiled.as_text()
+        hlo_path.write_text(text)
+        sources = hlo_sources(text)
     jax.block_until_ready(compiled(states, key))
     with jax.profiler.trace(str(folder)):
         jax.block_until_ready(compiled(states, key))
-    return device_op_times_us(read_trace(folder))
+    return device_op_times_us(read_trace(folder)), sources
 
 
 def grown(times_ns: dict, small: int, large: int, top: int) -> list:
@@ -123,7 +159,7 @@ def main():
             states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(args.seed), num_envs))
             tag = f"{piece.replace(' ', '_')}.n{num_envs}"
             hlo = args.out / f"{tag}.hlo.txt" if args.hlo else None
-            times_us = trace_piece(pieces[piece], states, key, args.steps, args.out / tag, hlo)
+            times_us, sources = trace_piece(pieces[piece], states, key, args.steps, args.out / tag, hlo)
             scale = 1e3 / (num_envs * args.steps)  # µs of the run to ns per env-step
             times_ns[num_envs] = {name: us * scale for name, us in times_us.items()}
             total = sum(times_ns[num_envs].values())
@@ -134,7 +170,7 @@ def main():
             print(f"\n{piece}, {num_envs} envs: {total:.2f} ns of device operations per env-step, "
                   f"{len(times_us)} operations; the largest:")
             for name, ns in sorted(times_ns[num_envs].items(), key=lambda item: -item[1])[: args.top]:
-                print(f"  {ns:9.3f} ns  {ns / max(total, 1e-12):6.1%}  {name}")
+                print(f"  {ns:9.3f} ns  {ns / max(total, 1e-12):6.1%}  {name}  {sources.get(name, '').replace(f'{REPOSITORY}/', '')}".rstrip())
             emit_figure(f"trace.{args.env_id}.{tag}.device_ops", total, "ns/env-step", device)
         small, large = min(args.envs), max(args.envs)
         if small != large:

@@ -49,3 +49,38 @@ def test_the_newest_trace_is_read_and_growth_is_ranked(tmp_path):
         trace_kernels.read_trace(tmp_path / "empty")
     times = {4: {"a": 1.0, "b": 2.0}, 8: {"a": 1.5, "b": 9.0, "c": 3.0}}
     assert trace_kernels.grown(times, 4, 8, top=2) == [("b", 2.0, 9.0), ("c", 0.0, 3.0)]
+
+
+HLO = """HloModule jit_run, is_scheduled=true
+
+FileNames
+1 "/repo/mjquad/track/geometry.py"
+2 "/repo/mjquad/sdf/grid.py"
+
+FunctionNames
+1 "furthest_visible_point"
+2 "_corner_values"
+
+FileLocations
+1 {file_name_id=1 function_name_id=1 line=195 end_line=195 column=4 end_column=9}
+2 {file_name_id=2 function_name_id=2 line=73 end_line=73 column=1 end_column=2}
+
+StackFrames
+1 {file_location_id=2 parent_frame_id=1}
+2 {file_location_id=1 parent_frame_id=1}
+
+ENTRY %main {
+  %loop_and_fusion = pred[4,17]{1,0} fusion(%p0), kind=kLoop, metadata={op_name="and" stack_frame_id=2}
+  %gather.3 = f32[4]{0} gather(%p1), metadata={op_name="gather" stack_frame_id=1}
+  %copy.1 = f32[4]{0} copy(%p2)
+  ROOT %tuple = (pred[4,17]) tuple(%loop_and_fusion), metadata={stack_frame_id=9}
+}
+"""
+
+
+def test_each_operation_is_traced_to_its_innermost_source_line():
+    assert trace_kernels.hlo_sources(HLO) == {
+        "loop_and_fusion": "/repo/mjquad/track/geometry.py:195 furthest_visible_point",
+        "gather.3": "/repo/mjquad/sdf/grid.py:73 _corner_values",
+    }  # copy.1 has no frame, and frame 9 is not in the table
+    assert trace_kernels.hlo_sources("HloModule m\nENTRY %main {\n}\n") == {}
