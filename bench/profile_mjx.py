@@ -65,15 +65,21 @@ def parse_args():
     return parser.parse_args()
 
 
-def time_scanned(body, carry, key, num_steps: int, repeats: int) -> float:
-    """Best wall time (s) of a jitted lax.scan of `body(carry, key) -> carry` over num_steps
-    keys, after one warm-up run (compilation excluded)."""
+def compile_scanned(body, carry, key, num_steps: int):
+    """The compiled lax.scan of `body(carry, key) -> carry` over num_steps keys split from `key`
+    (called as compiled(carry, key))."""
 
     def run(carry, key):
         return jax.lax.scan(lambda c, k: (body(c, k), None), carry,
                             jax.random.split(key, num_steps))[0]
 
-    compiled = jax.jit(run).lower(carry, key).compile()
+    return jax.jit(run).lower(carry, key).compile()
+
+
+def time_scanned(body, carry, key, num_steps: int, repeats: int) -> float:
+    """Best wall time (s) of a jitted lax.scan of `body(carry, key) -> carry` over num_steps
+    keys, after one warm-up run (compilation excluded)."""
+    compiled = compile_scanned(body, carry, key, num_steps)
     jax.block_until_ready(compiled(carry, key))
     best = float("inf")
     for repeat_key in repeat_keys(key, repeats):

@@ -33,7 +33,7 @@ import jax
 from bench_json import emit_figure, jax_device
 from bench_mjx_env import versions
 from mjquad.backends.mjx import make_env
-from profile_mjx import env_pieces
+from profile_mjx import compile_scanned, env_pieces
 
 OPS_THREAD = "XLA Ops"
 REPOSITORY = Path(__file__).resolve().parents[1]
@@ -120,11 +120,7 @@ def trace_piece(body, states, key, num_steps: int, folder: Path, hlo_path: Path 
     """({operation: µs} of one traced run of `body` scanned over num_steps keys (compiled and run
     once before the trace, so that the trace holds the run alone), {operation: source line} of
     its HLO where `hlo_path` is given (the text is written there), else {})."""
-
-    def run(carry, key):
-        return jax.lax.scan(lambda c, k: (body(c, k), None), carry, jax.random.split(key, num_steps))[0]
-
-    compiled = jax.jit(run).lower(states, key).compile()
+    compiled = compile_scanned(body, states, key, num_steps)
     sources = {}
     if hlo_path is not None:
         text = compiled.as_text()

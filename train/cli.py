@@ -368,8 +368,8 @@ def _check_initial_policy_count(paths, num_runs: int) -> None:
 
 
 def _started_from_of_run(started_from, run: int):
-    """The --init-policy file that run `run` started from (config.yaml keeps one path or a list
-    of one per run; a run folder from before per-run files holds a single path)."""
+    """The --init-policy file that run `run` started from: config.yaml's `init_policy` is one path
+    (one file for every run) or a list of one per run."""
     if started_from is None or isinstance(started_from, str):
         return started_from
     return started_from[run] if len(started_from) > 1 else started_from[0]
@@ -586,7 +586,6 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
     if is_writer:
         run_fields = {"env_steps": trainer.env_steps(state), "wall_s": wall_s,
                       "device": str(jax.devices()[0].device_kind)}
-        metadata = _policy_metadata(args, **run_fields)
         if population:
             (run_dir / "policies").mkdir(exist_ok=True)
             for run, name in enumerate(variant_names):
@@ -596,7 +595,8 @@ def _run_jax(args, config, run_dir: Path, stop) -> int:
                                       run=run).save(
                     run_dir / "policies" / f"{name}.npz")
         else:
-            policy = trainer.export_policy(state, config_of_run(state, 0), platform_params, metadata)
+            policy = trainer.export_policy(state, config_of_run(state, 0), platform_params,
+                                           _policy_metadata(args, **run_fields))
             policy.save(run_dir / "policy.npz")
             evaluator.finish(trainer.env_steps(state), policy)
         logger.close()
