@@ -296,6 +296,24 @@ def test_free_space_sees_max_ahead_or_the_path_end():
     np.testing.assert_allclose(points, [[2.0, 0.0, 0.0], [3.0, 3.0, 0.0]])
 
 
+def test_segment_is_free_against_a_sphere_by_hand():
+    # A sphere of radius 1 at the origin; segments from (-3, y, 0) to (3, y, 0) pass it at
+    # distance |y|, so with clearance 0.2 they are free for |y| >= 1.2. With 6 samples the points
+    # are at x = -2, -1, 0, 1, 2, 3, and x = 0 is the closest one. A segment that ends inside the
+    # sphere is blocked by its last sample; one that starts inside it and leaves before its first
+    # sample (at y = 0.5, 1.03 m from the centre) is free: the start does not count.
+    sphere = lambda x: np.linalg.norm(x, axis=-1) - 1.0  # noqa: E731
+    ys = np.array([0.0, 1.1, 1.19, 1.21, 2.0])
+    start = np.stack([np.full(5, -3.0), ys, np.zeros(5)], axis=-1)
+    end = start * [-1.0, 1.0, 1.0]
+    free = geometry.segment_is_free(start, end, sphere, 0.2, 6)
+    assert free.tolist() == [False, False, False, True, True]
+    assert not geometry.segment_is_free(np.array([-3.0, 0, 0]), np.array([0.5, 0, 0]), sphere, 0.0, 7)
+    assert geometry.segment_is_free(np.array([0.9, 0, 0]), np.array([0.9, 3.0, 0]), sphere, 0.0, 6)
+    with pytest.raises(ValueError, match="num_samples = 0 must be at least 1"):
+        geometry.segment_is_free(start, end, sphere, 0.2, 0)
+
+
 # ---------------------------------------------------------------- NumPy vs JAX
 
 

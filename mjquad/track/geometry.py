@@ -154,12 +154,26 @@ def segment_is_free(
     The segment is sampled at num_samples evenly spaced points excluding `start` itself (the
     viewer's own clearance is not the question), so obstacles thinner than the sample spacing
     minus twice the clearance can slip between samples. Returns bool (...).
+
+    The samples are looked up one position along the segments at a time, each (...) array of
+    them and-ed into the result, rather than as one (..., M) array. The result is the same, but
+    XLA no longer materializes (..., M) arrays of the SDF's corner lookups (the task's 17 lines x
+    17 samples per env, 4 bytes each, several of them). With those, the MJX env ran slower at
+    65,536 envs than at 16,384; one sample at a time, it runs 1.45x faster at 65,536 on an H200
+    and as fast at 16,384 (README, "Benchmarks"). That the arrays spilled out of the GPU's L2
+    cache is the likely reason, not a measured one.
     """
-    u = xp.arange(1, num_samples + 1, dtype=xp.asarray(start).dtype) / num_samples  # (M,)
-    start = xp.asarray(start)[..., None, :]
-    end = xp.asarray(end)[..., None, :]
-    samples = start + u[:, None] * (end - start)  # (..., M, 3)
-    return xp.all(sdf_fn(samples) >= clearance_m, axis=-1)
+    if num_samples < 1:
+        raise ValueError(f"segment_is_free: num_samples = {num_samples!r} must be at least 1")
+    start = xp.asarray(start)
+    end = xp.asarray(end)
+    dtype = start.dtype
+    free = None
+    for index in range(1, num_samples + 1):
+        u = xp.asarray(index, dtype=dtype) / xp.asarray(num_samples, dtype=dtype)
+        sample_free = sdf_fn(start + u * (end - start)) >= clearance_m  # (...)
+        free = sample_free if free is None else xp.logical_and(free, sample_free)
+    return free
 
 
 def furthest_visible_point(
