@@ -300,8 +300,9 @@ def test_segment_is_free_against_a_sphere_by_hand():
     # A sphere of radius 1 at the origin; segments from (-3, y, 0) to (3, y, 0) pass it at
     # distance |y|, so with clearance 0.2 they are free for |y| >= 1.2. With 6 samples the points
     # are at x = -2, -1, 0, 1, 2, 3, and x = 0 is the closest one. A segment that ends inside the
-    # sphere is blocked by its last sample; one that starts inside it and leaves before its first
-    # sample (at y = 0.5, 1.03 m from the centre) is free: the start does not count.
+    # sphere is blocked (7 samples from x = -3 to 0.5: those at -0.5, 0 and 0.5 are inside); one
+    # that starts inside it and leaves before its first sample (at y = 0.5, 1.03 m from the
+    # centre) is free: the start does not count.
     sphere = lambda x: np.linalg.norm(x, axis=-1) - 1.0  # noqa: E731
     ys = np.array([0.0, 1.1, 1.19, 1.21, 2.0])
     start = np.stack([np.full(5, -3.0), ys, np.zeros(5)], axis=-1)

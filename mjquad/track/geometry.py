@@ -166,12 +166,12 @@ def segment_is_free(
     if num_samples < 1:
         raise ValueError(f"segment_is_free: num_samples = {num_samples!r} must be at least 1")
     start = xp.asarray(start)
-    end = xp.asarray(end)
+    delta = xp.asarray(end) - start
     dtype = start.dtype
     free = None
     for index in range(1, num_samples + 1):
         u = xp.asarray(index, dtype=dtype) / xp.asarray(num_samples, dtype=dtype)
-        sample_free = sdf_fn(start + u * (end - start)) >= clearance_m  # (...)
+        sample_free = sdf_fn(start + u * delta) >= clearance_m  # (...)
         free = sample_free if free is None else xp.logical_and(free, sample_free)
     return free
 
