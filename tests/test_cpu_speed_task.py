@@ -100,13 +100,19 @@ def random_store_update(rng, num_envs=300, num_tracks=3, num_checkpoints=7):
     return store, (track_id, checkpoint_index, store_uniform, 0.5, allowed, *state, next_waypoint)
 
 
+def arrays(store):
+    """The store's fields that hold arrays (failure_score is None: uniform starts)."""
+    assert store.failure_score is None
+    return [field for field in store if field is not None]
+
+
 def test_row_writes_equal_the_masked_write_copy_in_place_and_jit():
     store, args = random_store_update(np.random.default_rng(0))
     want = masked_write(store, *args[:5], args[5:10], args[10])
     written = (args[1] >= 0) & (args[2] < 0.5) & args[4]
     assert 50 < written.sum() < 250  # both writes and keeps
     copied = record_checkpoints(store, *args)
-    for got, expected, before in zip(copied, want, store):
+    for got, expected, before in zip(arrays(copied), arrays(want), arrays(store)):
         np.testing.assert_array_equal(got, expected)
         assert got is not before
     np.testing.assert_array_equal(store.position_m, masked_write(  # the input is unchanged
@@ -114,7 +120,7 @@ def test_row_writes_equal_the_masked_write_copy_in_place_and_jit():
     jitted = jax.jit(lambda s, *a: record_checkpoints(s, *a, xp=jnp), static_argnums=4)
     on_jax = jitted(jax.tree_util.tree_map(jnp.asarray, store),
                     *[jnp.asarray(a) if i != 3 else a for i, a in enumerate(args)])
-    for got, expected in zip(on_jax, want):
+    for got, expected in zip(arrays(on_jax), arrays(want)):
         np.testing.assert_allclose(np.asarray(got), expected, rtol=1e-6)  # float32 on JAX
     # As the MJX env calls it: one environment per call (a store of N = 1), jit(vmap)-ed.
     def one_env(stored, *per_env):
@@ -125,10 +131,10 @@ def test_row_writes_equal_the_masked_write_copy_in_place_and_jit():
 
     vmapped = jax.jit(jax.vmap(one_env))(jax.tree_util.tree_map(jnp.asarray, store),
                                          *[jnp.asarray(a) for i, a in enumerate(args) if i != 3])
-    for got, expected in zip(vmapped, want):
+    for got, expected in zip(arrays(vmapped), arrays(want)):
         np.testing.assert_allclose(np.asarray(got), expected, rtol=1e-6)
     in_place = record_checkpoints(store, *args, in_place=True)
-    for got, expected, before in zip(in_place, want, store):
+    for got, expected, before in zip(arrays(in_place), arrays(want), arrays(store)):
         assert got is before
         np.testing.assert_array_equal(got, expected)
 

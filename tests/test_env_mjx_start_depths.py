@@ -12,7 +12,6 @@ from mjquad.backends.mjx_start_depths import (
     RAY_BLOCK,
     expand_pooled,
     record_checkpoint_depths,
-    start_checkpoint_index,
 )
 from mjquad.task.checkpoints import (
     CheckpointStore,
@@ -84,7 +83,7 @@ def test_depth_store_is_written_where_the_state_store_is():
     np.testing.assert_array_equal(depths[4, 1, 1], pooled[4])
 
 
-def test_start_checkpoint_index_matches_the_reset_pick():
+def test_start_names_the_checkpoint_whose_state_it_restores():
     bank = bank_as(build_track_bank([load_track(TRACK)]), jnp)
     count = int(bank.checkpoint_count[0])
     n = 7
@@ -98,6 +97,39 @@ def test_start_checkpoint_index_matches_the_reset_pick():
     uniforms = ResetUniforms(jnp.zeros(n), jnp.zeros(n), uniform, jnp.zeros((n, 3)))
     start = sample_episode_starts(bank, store, uniforms, jnp.ones(1, bool), 1.0, 0.0,
                                   jnp.zeros(3), jnp.zeros(3), jnp)
-    index = start_checkpoint_index(bank, start.track_id, uniform)
+    index = start.checkpoint
     np.testing.assert_array_equal(index, start.position_m[:, 0].astype(jnp.int32))
     assert index.tolist()[0] == 0 and index.tolist()[-1] == count - 1
+
+
+def test_focused_starts_restore_the_failing_checkpoint_on_both_backends():
+    # Failure-focused starts (checkpoint_failure_focus): with every start a checkpoint start and
+    # all of them focused, a store whose only failure score is at checkpoint 5 starts every
+    # episode there, on the CPU backend and on MJX, and MJX looks up that checkpoint's depth.
+    from mjquad.backends.mujoco_cpu import make_vector_env
+
+    overrides = dict(checkpoint_reset_probability=1.0, checkpoint_failure_focus=1.0)
+    env = make_env(ENV_ID, track=TRACK, **overrides)
+    state = env.reset(jax.random.PRNGKey(0))
+    bank = env._context.bank
+    k = 5
+    hover_at_k = np.asarray(bank.checkpoint_position_m[0, k])
+    assert state.checkpoints.failure_score.shape == (1, 1, bank.max_checkpoints)
+    store = state.checkpoints._replace(
+        failure_score=state.checkpoints.failure_score.at[0, 0, k].set(1.0))
+    marked = jnp.linspace(1.0, 2.5, 16)
+    depths = state.checkpoint_depths_m.at[0, 0, k].set(marked)
+    for seed in range(4):
+        data, _, _, _, obs, from_checkpoint = env._start_episode(
+            jax.random.PRNGKey(seed), store, depths, jnp.float32(0.0), env._enabled_tracks)
+        assert bool(from_checkpoint)
+        np.testing.assert_allclose(np.asarray(data.qpos[:3]), hover_at_k, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(obs[18:34]), np.asarray(marked), atol=1e-6)
+
+    cpu = make_vector_env(ENV_ID, 4, track=TRACK, nthread=1, **overrides)
+    runner = cpu.runner
+    runner.checkpoints.failure_score[:, 0, k] = 1.0
+    runner.reset(np.arange(4))
+    np.testing.assert_allclose(runner.physics.read().position_m, np.tile(hover_at_k, (4, 1)),
+                               atol=1e-12)
+    cpu.close()

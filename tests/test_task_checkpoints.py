@@ -8,10 +8,13 @@ import pytest
 from mjquad.task.checkpoints import (
     ResetUniforms,
     draw_reset_uniforms,
+    failed_checkpoint,
     initial_checkpoint_store,
     passed_checkpoint,
+    pick_checkpoint,
     pick_enabled,
     record_checkpoints,
+    record_failures,
     sample_episode_starts,
 )
 from mjquad.task.tracks import TrackBankError, build_track_bank
@@ -183,3 +186,98 @@ def test_track_sampling_uses_only_the_enabled_set_uniformly():
     assert counts[1] == counts[4] == 0
     np.testing.assert_allclose(counts[enabled] / 50000, 0.2, atol=0.01)
     assert pick_enabled(enabled, np.array([0.9999999])) == 6
+
+
+def test_focused_pick_follows_the_scores_through_their_cumulative_sum():
+    # Scores [0, 3, 0, 1] over 4 valid checkpoints: cumulative [0, 3, 3, 4] of a total of 4.
+    scores = np.tile([0.0, 3.0, 0.0, 1.0, 5.0], (6, 1))  # the 5th slot is padding (count 4)
+    uniform = np.array([0.0, 0.5, 0.74, 0.76, 0.9999999, 0.5])
+    focused = np.array([True, True, True, True, True, False])
+    picked = pick_checkpoint(np.full(6, 4), uniform, scores, focused)
+    # u * 4 = 0, 2, 2.96 -> checkpoint 1 (cumulative 3 > it); 3.04 -> 3; rounding at 1 -> 3,
+    # the last one with a score, never the padding; not focused: floor(0.5 * 4) = 2.
+    np.testing.assert_array_equal(picked, [1, 1, 1, 3, 3, 2])
+    # Without scores (or all zero) the pick is the thesis's uniform floor(u * count).
+    np.testing.assert_array_equal(pick_checkpoint(np.full(6, 4), uniform), [0, 2, 2, 3, 3, 2])
+    np.testing.assert_array_equal(
+        pick_checkpoint(np.full(6, 4), uniform, np.zeros((6, 5)), focused), [0, 2, 2, 3, 3, 2])
+
+
+def test_failed_checkpoint_lies_lookback_behind_the_furthest_point():
+    bank = build_track_bank([L_TRACK])  # 15 checkpoints, at 1..15 m
+    furthest = np.array([7.48, 2.9, 3.0, 16.0])
+    index = failed_checkpoint(bank, np.zeros(4, np.int32), furthest, 2.0)
+    # 5.48 m -> checkpoint 4 (5 m); 0.9 m lies before the first one -> -1; 1.0 m -> 0;
+    # the path's end, 16 m -> 14 m, checkpoint 13.
+    np.testing.assert_array_equal(index, [4, -1, 0, 13])
+    # Without a lookback the end of the path (16 m) is past the last checkpoint (15 m): 14.
+    assert failed_checkpoint(bank, np.zeros(1, np.int32), np.array([16.0]), 0.0)[0] == 14
+
+
+def test_failure_scores_decay_with_every_ended_episode_and_add_where_it_failed():
+    scores = np.zeros((3, 2, 4))
+    scores[:, 1] = [1.0, 2.0, 0.0, 4.0]
+    track = np.array([1, 1, 1], np.int32)
+    ended = np.array([True, True, False])
+    failed_index = np.array([2, -1, 2])  # env 0 failed past checkpoint 2, env 1 succeeded
+    updated = record_failures(scores, track, ended, failed_index, 0.5)
+    np.testing.assert_allclose(updated[0, 1], [0.5, 1.0, 1.0, 2.0])
+    np.testing.assert_allclose(updated[1, 1], [0.5, 1.0, 0.0, 2.0])
+    np.testing.assert_allclose(updated[2], scores[2])  # still flying: unchanged
+    np.testing.assert_allclose(updated[:, 0], 0.0)  # other tracks' rows untouched
+    np.testing.assert_allclose(scores[0, 1], [1.0, 2.0, 0.0, 4.0])  # the given array too
+
+
+def test_focused_starts_come_where_the_failures_are():
+    bank = build_track_bank([L_TRACK])
+    num_envs = 40000
+    store = initial_checkpoint_store(bank, num_envs, HOVER, keep_failures=True)
+    failure_score = store.failure_score.copy()
+    failure_score[:, 0, 7] = 2.0  # every env's episodes failed just past checkpoint 7 (8 m)
+    store = store._replace(failure_score=failure_score)
+    uniforms = draw_reset_uniforms(np.random.default_rng(3), num_envs)
+    start = sample_episode_starts(bank, store, uniforms, bank.train, 0.5, HOVER,
+                                  np.zeros(3), np.zeros(3), failure_focus=0.6)
+    # Half the starts are checkpoint starts; 60 % of those at checkpoint 7, the rest uniform
+    # over the 15: checkpoint 7 gets 0.5 * (0.6 + 0.4 / 15) of all starts, each other 0.5 * 0.4 / 15.
+    at_seven = np.isclose(start.position_m[:, 0], 8.0) & np.isclose(start.position_m[:, 1], 0.0)
+    expected = 0.5 * (0.6 + 0.4 / 15)
+    assert abs(at_seven.mean() - expected) < 4 * np.sqrt(expected * (1 - expected) / num_envs)
+    assert abs(start.from_checkpoint.mean() - 0.5) < 4 * np.sqrt(0.25 / num_envs)
+    np.testing.assert_array_equal(start.checkpoint[at_seven], 7)
+    # The thesis's pick ignores the scores: checkpoint 7 gets 0.5 / 15.
+    uniform = sample_episode_starts(bank, store, uniforms, bank.train, 0.5, HOVER,
+                                    np.zeros(3), np.zeros(3))
+    assert abs((uniform.checkpoint[uniform.from_checkpoint] == 7).mean() - 1 / 15) < 0.01
+
+
+def test_focused_starts_need_a_store_that_keeps_failures():
+    bank = build_track_bank([L_TRACK])
+    store = initial_checkpoint_store(bank, 2, HOVER)
+    uniforms = draw_reset_uniforms(np.random.default_rng(0), 2)
+    with pytest.raises(ValueError, match="failure_focus > 0 needs a store with failure scores"):
+        sample_episode_starts(bank, store, uniforms, bank.train, 0.5, HOVER, np.zeros(3),
+                              np.zeros(3), failure_focus=0.5)
+
+
+def test_failure_scores_tool_finds_where_the_shipped_office_3_policy_fails():
+    # The shipped office_3 policy misses the door of waypoint 3 (13.2 m along the path): its
+    # episodes end 12-13 m along, which scores checkpoint 9 (2 m behind); README, "Where we
+    # depart from the thesis".
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    result = subprocess.run(
+        [sys.executable, "tools/failure_scores.py", "--track", "office_3", "--policy",
+         "policies/office_3.npz", "--env", "MjQuad-Office-v0", "--envs", "16", "--steps", "600",
+         "--threads", "1", "--top", "1"],
+        cwd=root, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0].startswith("office_3: 9600 env steps")
+    top = lines[1].split()
+    assert top[:4] == ["checkpoint", "9", "at", "10"]
+    assert float(top[-1].rstrip("%")) > 50.0
+    assert lines[2] == "  waypoints at [m]: [ 5.2  8.4 11.2 13.2 22.4 24.3]"

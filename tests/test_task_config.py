@@ -24,6 +24,7 @@ def test_defaults_are_table_5_1_and_100_hz():
     assert config.checkpoint_spacing_m == 1.0
     assert config.checkpoint_store_probability == 0.1
     assert config.checkpoint_reset_probability == 0.5
+    assert config.checkpoint_failure_focus == 0.0  # the thesis's uniform checkpoint starts
     assert config.reduced_penalty_steps == 30
     assert config.observation == ObservationVariant.DEPTH
 
@@ -84,6 +85,10 @@ def test_eval_mode_never_resets_from_checkpoints():
         ({"checkpoint_store_probability": 1.5}, "checkpoint_store_probability"),
         ({"speed_limit_schedule": ((0.2, 5.0),)}, "speed_limit_schedule"),
         ({"d_gp_max_m": float("nan")}, "d_gp_max_m"),
+        ({"checkpoint_failure_focus": 1.2}, "checkpoint_failure_focus must be in \\[0, 1\\], got 1.2"),
+        ({"checkpoint_failure_decay": -0.1}, "checkpoint_failure_decay must be in \\[0, 1\\], got -0.1"),
+        ({"checkpoint_failure_lookback_m": float("inf")},
+         "checkpoint_failure_lookback_m must be a finite number >= 0 \\(m\\), got inf"),
         ({"no_such_field": 1}, "no_such_field"),
     ],
 )

@@ -83,7 +83,8 @@ def fly_positions(config, context, positions):
 def scripted_flight(config, context, xp, step_fn=task_step, max_steps=400):
     """Fly straight along +x; return per-step records until the episode ends."""
     state, observation = begin_episodes(config, context, start_at([0.0, 0.0, 1.0]), NO_HITS, 5.0)
-    store = initial_checkpoint_store(context.bank, 1, HOVER)
+    store = initial_checkpoint_store(context.bank, 1, HOVER,
+                                     keep_failures=config.checkpoint_failure_focus > 0)
     if xp is jnp:
         state, store = jax.tree_util.tree_map(jnp.asarray, (state, store))
     records = [dict(observation=np.asarray(observation[0]))]
@@ -247,3 +248,36 @@ def test_numpy_and_jax_steps_agree_in_float32():
             assert ours["reward"] == pytest.approx(theirs["reward"], abs=REWARD_ATOL_FLOAT32)
             for name, value in theirs["terms"].items():
                 assert ours["terms"][name] == pytest.approx(value, abs=REWARD_ATOL_FLOAT32), name
+
+
+@pytest.mark.parametrize("backend", ["numpy", "jax"])
+def test_a_crash_scores_the_checkpoint_lookback_behind_it(backend):
+    # Failure-focused starts: the flight collides at x = 7.48 m (the test above), the furthest
+    # arclength it reached on this straight path. 2 m behind it is 5.48 m; the last checkpoint
+    # there is checkpoint 4, at 5 m (checkpoint c sits at (c + 1) m).
+    config = default_task_config(checkpoint_failure_focus=0.5, checkpoint_failure_lookback_m=2.0,
+                                 checkpoint_failure_decay=0.9)
+    context = trunk_world()
+    if backend == "jax":
+        jax_ctx = context_as(context, jnp)
+        step = jax.jit(lambda s, p, d, c, u: task_step(config, jax_ctx, s, p, d, c, u, xp=jnp))
+        records = scripted_flight(config, jax_ctx, jnp, step)
+    else:
+        records = scripted_flight(config, context, np, numpy_step(config, context))
+    assert records[-1]["flags"]["collision"] and records[-1]["x"] == pytest.approx(7.48)
+    before = records[-2]["store"].failure_score[0, 0]
+    scores = records[-1]["store"].failure_score[0, 0]
+    np.testing.assert_array_equal(before, 0.0)  # nothing is scored while the episode runs
+    expected = np.zeros_like(scores)
+    expected[4] = 1.0
+    np.testing.assert_allclose(scores, expected)
+    # A second crash in the same place: the first decays to 0.9 before the new one adds 1.
+    step_fn = numpy_step(config, context)
+    state, _ = begin_episodes(config, context, start_at([7.44, 0.0, 1.0]), NO_HITS, 5.0)
+    store = initial_checkpoint_store(context.bank, 1, HOVER, keep_failures=True)
+    store = store._replace(failure_score=np.asarray(records[-1]["store"].failure_score))
+    state = state._replace(next_waypoint=np.array([1], np.int32),  # past the one at 5 m
+                           prev_arclength_m=np.array([7.44]), furthest_arclength_m=np.array([7.44]))
+    result = step_fn(state, physics_at(7.48), NO_HITS, store, np.zeros(1))
+    assert result.termination.collision[0]
+    np.testing.assert_allclose(result.checkpoints.failure_score[0, 0, 4], 0.9 + 1.0)

@@ -81,7 +81,6 @@ from mjquad.backends.trunk_rays import cast_trunk_rays
 from mjquad.backends.mjx_start_depths import (
     expand_pooled,
     record_checkpoint_depths,
-    start_checkpoint_index,
     start_depths,
 )
 from mjquad.quad.twin import make_mjx_substep
@@ -198,7 +197,8 @@ class MjxQuadEnv:
         self._drag_low = jnp.asarray(self.world.drag_low)
         self._drag_high = jnp.asarray(self.world.drag_high)
         self._initial_store = initial_checkpoint_store(
-            self.world.bank, 1, self.world.hover_rotor_speed_radps, xp=jnp)
+            self.world.bank, 1, self.world.hover_rotor_speed_radps, xp=jnp,
+            keep_failures=self.config.checkpoint_failure_focus > 0)
         self._track_start_depths, self._initial_checkpoint_depths = self._known_start_depths()
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.observation_size,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (ACTION_SIZE,), np.float32)
@@ -372,11 +372,10 @@ class MjxQuadEnv:
         start = sample_episode_starts(self._context.bank, checkpoints, uniforms,
                                       track_mask, self.config.reset_probability,
                                       world.hover_rotor_speed_radps, self._drag_low,
-                                      self._drag_high, xp=jnp)
-        checkpoint = start_checkpoint_index(self._context.bank, start.track_id,
-                                            uniforms.checkpoint)
+                                      self._drag_high, xp=jnp,
+                                      failure_focus=self.config.checkpoint_failure_focus)
         pooled = start_depths(self._track_start_depths, checkpoint_depths_m, start.track_id,
-                              checkpoint, start.from_checkpoint)  # (1, 16)
+                              start.checkpoint, start.from_checkpoint)  # (1, 16)
         task, observation = begin_episodes(self.config, self._context, start,
                                            expand_pooled(pooled),
                                            speed_limit_mps(self.config.speed_limit_schedule,

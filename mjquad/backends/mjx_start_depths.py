@@ -11,8 +11,9 @@ So the backend keeps the pooled depth next to each stored checkpoint state, (N, 
 hands begin_episodes a 144-ray array in which every ray of a block carries the block's pooled
 distance: min-pooling it returns the stored values exactly.
 
-The row write and the checkpoint pick mirror mjquad.task.checkpoints (record_checkpoints and
-sample_episode_starts); tests/test_env_mjx.py checks the looked-up start depths against a cast.
+The row write mirrors mjquad.task.checkpoints.record_checkpoints, and a start reads the row of
+the checkpoint that sample_episode_starts picked (EpisodeStart.checkpoint);
+tests/test_env_mjx_start_depths.py checks the looked-up start depths against a cast.
 """
 
 from __future__ import annotations
@@ -31,12 +32,6 @@ RAY_BLOCK = (_ROW // DEPTH_POOL_SIZE) * POOLED_GRID_SIZE + _COLUMN // DEPTH_POOL
 def expand_pooled(pooled_m):
     """(..., 16) pooled distances -> (..., 144) rays, each holding its block's distance (m)."""
     return pooled_m[..., RAY_BLOCK]
-
-
-def start_checkpoint_index(bank, track_id, checkpoint_uniform):
-    """The checkpoint a reset picks, as sample_episode_starts picks it. (N,) int32."""
-    count = bank.checkpoint_count[track_id]
-    return jnp.minimum(jnp.floor(checkpoint_uniform * count), count - 1).astype(jnp.int32)
 
 
 def record_checkpoint_depths(store_depths_m, track_id, checkpoint_index, store_uniform,

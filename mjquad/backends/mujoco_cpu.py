@@ -242,7 +242,7 @@ class CpuTaskRunner:
         # A fixed store (world.fixed_checkpoints) is one row that every environment reads.
         self.checkpoints = initial_checkpoint_store(
             world.bank, 1 if world.fixed_checkpoints else self.num_envs,
-            world.hover_rotor_speed_radps)
+            world.hover_rotor_speed_radps, keep_failures=self.config.checkpoint_failure_focus > 0)
         self.speed_limit_mps = self.config.speed_limit_mps()
         self.track_masks = None  # (N, T) bool of pin_tracks, else world.enabled_tracks for all
         self.state = None
@@ -330,12 +330,14 @@ class CpuTaskRunner:
         draws = [draw_reset_uniforms(self.rngs[i], 1) for i in ids]
         uniforms = ResetUniforms(*(np.concatenate(parts) for parts in zip(*draws)))
         rows = np.zeros_like(ids) if self.world.fixed_checkpoints else ids
-        store = type(self.checkpoints)(*(field[rows] for field in self.checkpoints))
+        store = type(self.checkpoints)(*(None if field is None else field[rows]
+                                         for field in self.checkpoints))
         world = self.world
         enabled = world.enabled_tracks if self.track_masks is None else self.track_masks[ids]
         start = sample_episode_starts(world.bank, store, uniforms, enabled,
                                       self.config.reset_probability, world.hover_rotor_speed_radps,
-                                      world.drag_low, world.drag_high)
+                                      world.drag_low, world.drag_high,
+                                      failure_focus=self.config.checkpoint_failure_focus)
         max_latency = self.config.control_latency_max_steps
         if max_latency > 0:  # the default task draws nothing more
             self.latency_steps[ids] = [self.rngs[i].integers(0, max_latency + 1) for i in ids]

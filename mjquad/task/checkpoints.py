@@ -9,6 +9,15 @@ checkpoint with probability `reset_probability` (0 in evaluation), otherwise fro
 start (`sample_episode_starts`). Randomness comes in as uniform samples in [0, 1) drawn by the
 caller (`draw_reset_uniforms` for NumPy; jax.random.uniform of the same shapes for JAX), so both
 backends run this same code.
+
+Failure-focused starts (TaskConfig.checkpoint_failure_focus, our deviation from the thesis; 0,
+the thesis's uniform pick, by default): the store then also keeps, per environment, track and
+checkpoint, a recency-weighted count of the episodes that failed a little past it
+(`record_failures`: each ended episode decays its track's row, a failed one adds 1 at the
+checkpoint `checkpoint_failure_lookback_m` behind the furthest point it reached). That fraction
+of the checkpoint starts is drawn in proportion to the counts (`pick_checkpoint`), so training
+starts more often just before the places where the policy fails: a reverse curriculum that
+follows the policy as it learns.
 """
 
 from __future__ import annotations
@@ -32,6 +41,9 @@ class CheckpointStore(NamedTuple):
     body_rates_radps: object  # (N, T, C, 3) body frame
     rotor_speeds_radps: object  # (N, T, C, 4)
     next_waypoint: object  # (N, T, C) int32
+    # (N, T, C) recency-weighted failures just past each checkpoint (record_failures); None where
+    # starts are uniform (checkpoint_failure_focus 0).
+    failure_score: object = None
 
 
 class ResetUniforms(NamedTuple):
@@ -56,6 +68,7 @@ class EpisodeStart(NamedTuple):
     arclength_m: object  # (N,) guiding-path arclength the episode starts at, m
     drag_coefficients: object  # (N, 3) N s/m
     from_checkpoint: object  # (N,) bool
+    checkpoint: object = None  # (N,) int32, the stored checkpoint a start from one restores
 
 
 def draw_reset_uniforms(rng: np.random.Generator, num_envs: int) -> ResetUniforms:
@@ -69,8 +82,9 @@ def draw_reset_uniforms(rng: np.random.Generator, num_envs: int) -> ResetUniform
 
 
 def initial_checkpoint_store(bank: TrackBank, num_envs: int, hover_rotor_speed_radps: float,
-                             xp=np) -> CheckpointStore:
-    """Hover states at every checkpoint of every track, the same for each environment."""
+                             xp=np, keep_failures: bool = False) -> CheckpointStore:
+    """Hover states at every checkpoint of every track, the same for each environment;
+    keep_failures: with a zero failure score per checkpoint (failure-focused starts)."""
     lead = (num_envs,) + tuple(bank.checkpoint_yaw_rad.shape)  # (N, T, C)
     position = xp.broadcast_to(xp.asarray(bank.checkpoint_position_m), lead + (3,))
     quaternion = xp.broadcast_to(yaw_quaternion(xp.asarray(bank.checkpoint_yaw_rad), xp),
@@ -82,6 +96,7 @@ def initial_checkpoint_store(bank: TrackBank, num_envs: int, hover_rotor_speed_r
         body_rates_radps=xp.zeros(lead + (3,)),
         rotor_speeds_radps=xp.full(lead + (NUM_ROTORS,), hover_rotor_speed_radps),
         next_waypoint=xp.array(xp.broadcast_to(xp.asarray(bank.checkpoint_next_waypoint), lead)),
+        failure_score=xp.zeros(lead) if keep_failures else None,
     )
 
 
@@ -152,7 +167,7 @@ def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store
         def put(stored, current):
             return write_store_rows(stored, current, write, track_id, checkpoint_index, xp)
 
-    return CheckpointStore(
+    return store._replace(
         position_m=put(store.position_m, position_m),
         quaternion=put(store.quaternion, quaternion),
         velocity_mps=put(store.velocity_mps, velocity_mps),
@@ -160,6 +175,56 @@ def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store
         rotor_speeds_radps=put(store.rotor_speeds_radps, rotor_speeds_radps),
         next_waypoint=put(store.next_waypoint, next_waypoint),
     )
+
+
+def failed_checkpoint(bank: TrackBank, track_id, furthest_arclength_m, lookback_m: float, xp=np):
+    """The checkpoint lookback_m behind the furthest arclength an episode reached (N,) int32;
+    -1 where that lies before the first checkpoint (the track start covers it)."""
+    spacing = bank.checkpoint_spacing_m
+    index = xp.floor((furthest_arclength_m - lookback_m) / spacing).astype(xp.int32) - 1
+    index = xp.minimum(index, bank.checkpoint_count[track_id] - 1)
+    return xp.where(index >= 0, index, -1)
+
+
+def record_failures(scores, track_id, ended, failed_index, decay: float, xp=np,
+                    in_place: bool = False):
+    """scores (N, T, C) after the episodes that ended this step: where `ended` (N,) bool, the
+    row of the env's track decays by `decay`, and failed_index (N,) int (-1: none; see
+    failed_checkpoint) gains 1. Other rows are left as they were; the given array too, except
+    with in_place (NumPy only). Each env rewrites its one row, [env, track]."""
+    env = xp.arange(track_id.shape[0])
+    row = scores[env, track_id]  # (N, C)
+    hit = (xp.arange(row.shape[-1])[None, :] == failed_index[:, None]).astype(row.dtype)
+    updated = xp.where(ended[:, None], decay * row + hit, row).astype(scores.dtype)
+    if xp is np:
+        scores = scores if in_place else scores.copy()
+        scores[env, track_id] = updated
+        return scores
+    if in_place:
+        raise ValueError(f"record_failures: in_place=True needs NumPy arrays, got xp={xp}")
+    return scores.at[env, track_id].set(updated, unique_indices=True, indices_are_sorted=True)
+
+
+def pick_checkpoint(count, uniform, scores=None, focused=None, xp=np):
+    """Which stored checkpoint a start from one restores. (N,) int32.
+
+    count: (N,) valid checkpoints of each env's track; uniform: (N,) in [0, 1). Uniformly over
+    the valid ones, floor(uniform * count) (thesis §4.3); where `focused` (N,) bool and the env's
+    row of scores (N, C) has a positive valid entry, in proportion to the scores instead (the
+    same uniform through their cumulative sum).
+    """
+    uniform_pick = xp.minimum(xp.floor(uniform * count), count - 1).astype(xp.int32)
+    if scores is None:
+        return uniform_pick
+    slots = xp.arange(scores.shape[-1])[None, :]
+    weights = xp.where(slots < count[:, None], xp.maximum(scores, 0.0), 0.0)
+    total = xp.sum(weights, axis=-1)  # (N,)
+    cumulative = xp.cumsum(weights, axis=-1)
+    # Entries of zero weight never come first: their cumulative sum equals the one before.
+    weighted_pick = xp.sum(cumulative <= (uniform * total)[:, None], axis=-1)
+    last_positive = scores.shape[-1] - 1 - xp.argmax((weights > 0)[:, ::-1], axis=-1)
+    weighted_pick = xp.minimum(weighted_pick, last_positive).astype(xp.int32)  # rounding at 1
+    return xp.where(focused & (total > 0), weighted_pick, uniform_pick)
 
 
 def pick_enabled(enabled, uniform, xp=np):
@@ -177,19 +242,30 @@ def pick_enabled(enabled, uniform, xp=np):
 def sample_episode_starts(bank: TrackBank, store: CheckpointStore, uniforms: ResetUniforms,
                           enabled_tracks, reset_probability: float,
                           hover_rotor_speed_radps: float, drag_low, drag_high,
-                          xp=np) -> EpisodeStart:
+                          xp=np, failure_focus: float = 0.0) -> EpisodeStart:
     """Draw each environment's track and initial state.
 
     enabled_tracks: bool (T,), the train or eval set (at least one True), or (N, T) per
     environment; reset_probability: chance
-    to start from a stored checkpoint; drag_low, drag_high: (3,) N s/m, equal for no randomization.
+    to start from a stored checkpoint; drag_low, drag_high: (3,) N s/m, equal for no randomization;
+    failure_focus: the fraction of the checkpoint starts picked by the store's failure scores
+    (pick_checkpoint; needs a store that keeps them), the rest uniformly.
     """
     num_envs = uniforms.track.shape[0]
     track = pick_enabled(enabled_tracks, uniforms.track, xp)  # (N,)
-    count = bank.checkpoint_count[track]  # (N,)
-    checkpoint = xp.minimum(xp.floor(uniforms.checkpoint * count), count - 1).astype(xp.int32)
-    from_checkpoint = uniforms.from_checkpoint < reset_probability  # (N,)
     env = xp.arange(num_envs)
+    from_checkpoint = uniforms.from_checkpoint < reset_probability  # (N,)
+    scores = focused = None
+    if failure_focus > 0:
+        if store.failure_score is None:
+            raise ValueError("sample_episode_starts: failure_focus > 0 needs a store with "
+                             "failure scores (initial_checkpoint_store(..., keep_failures=True))")
+        scores = store.failure_score[env, track]  # (N, C)
+        # The draw that makes a start a checkpoint one also splits those starts: below
+        # reset_probability * failure_focus the pick follows the failures.
+        focused = uniforms.from_checkpoint < reset_probability * failure_focus
+    checkpoint = pick_checkpoint(bank.checkpoint_count[track], uniforms.checkpoint, scores,
+                                 focused, xp)
 
     def choose(stored, default):
         saved = stored[env, track, checkpoint]
@@ -213,6 +289,7 @@ def sample_episode_starts(bank: TrackBank, store: CheckpointStore, uniforms: Res
         arclength_m=xp.where(from_checkpoint, (checkpoint + 1) * bank.checkpoint_spacing_m, 0.0),
         drag_coefficients=drag_low + uniforms.drag * (drag_high - drag_low),
         from_checkpoint=from_checkpoint,
+        checkpoint=checkpoint,
     )
 
 

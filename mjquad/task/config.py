@@ -119,6 +119,13 @@ class TaskConfig:
     checkpoint_spacing_m: float = 1.0  # one checkpoint per metre of guiding path
     checkpoint_store_probability: float = 0.1  # chance to store the state when passing one
     checkpoint_reset_probability: float = 0.5  # chance to start from a stored checkpoint
+    # Failure-focused starts (our deviation; mjquad.task.checkpoints): the fraction of checkpoint
+    # starts drawn in proportion to where each env's recent episodes failed, the checkpoint
+    # lookback_m behind the furthest point a failed episode reached, each ended episode
+    # weighting the earlier ones by decay. 0: the thesis's uniform pick.
+    checkpoint_failure_focus: float = 0.0
+    checkpoint_failure_lookback_m: float = 2.0
+    checkpoint_failure_decay: float = 0.9
     randomize_drag: bool = True  # drag coefficients drawn per episode in the platform's range
     eval_mode: bool = False  # evaluation: eval-enabled tracks, no checkpoint resets, final v_max
 
@@ -158,6 +165,10 @@ class TaskConfig:
         _check_positive("depth_max_range_m", self.depth_max_range_m)
         _check_positive("depth_fov_deg", self.depth_fov_deg)
         _check_positive("checkpoint_spacing_m", self.checkpoint_spacing_m)
+        lookback = self.checkpoint_failure_lookback_m
+        if not (isinstance(lookback, (int, float)) and math.isfinite(lookback) and lookback >= 0):
+            raise TaskConfigError(f"task config: checkpoint_failure_lookback_m must be a finite "
+                                  f"number >= 0 (m), got {lookback!r}")
         _check_positive("visible_point_step_m", self.visible_point_step_m)
         _check_positive("visible_point_max_ahead_m", self.visible_point_max_ahead_m)
         _check_positive("visible_point_los_step_m", self.visible_point_los_step_m)
@@ -165,6 +176,7 @@ class TaskConfig:
             raise TaskConfigError(f"task config: physics_substeps must be an int >= 1, "
                                   f"got {self.physics_substeps!r}")
         for name in ("checkpoint_store_probability", "checkpoint_reset_probability",
+                     "checkpoint_failure_focus", "checkpoint_failure_decay",
                      "training_progress", "reduced_penalty_factor"):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:

@@ -25,8 +25,10 @@ from mjquad.sdf.grid import furthest_visible_point_compiled, sdf_value
 from mjquad.task.checkpoints import (
     CheckpointStore,
     EpisodeStart,
+    failed_checkpoint,
     passed_checkpoint,
     record_checkpoints,
+    record_failures,
 )
 from mjquad.task.compiled import closest_point_on_paths, pool_depths_world
 from mjquad.task.config import TaskConfig
@@ -373,6 +375,14 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
             physics.position_m, physics.quaternion, physics.velocity_mps,
             physics.body_rates_radps, physics.rotor_speeds_radps, next_waypoint, xp,
             in_place=checkpoints_in_place)
+        if checkpoints.failure_score is not None:  # failure-focused starts (checkpoints.py)
+            ended = termination.terminated | termination.truncated
+            failed = ended & xp.logical_not(termination.success)
+            failed_index = xp.where(failed, failed_checkpoint(
+                bank, track_id, furthest_arclength_m, config.checkpoint_failure_lookback_m, xp), -1)
+            checkpoints = checkpoints._replace(failure_score=record_failures(
+                checkpoints.failure_score, track_id, ended, failed_index,
+                config.checkpoint_failure_decay, xp, in_place=checkpoints_in_place))
 
     new_state = TaskState(
         track_id=track_id,
