@@ -525,6 +525,11 @@ def test_random_world_seeds_and_mjx_make_env_refuses_tracks():
                                   sample_forest_variant(5).track.start_position)
     with pytest.raises(ValueError, match="num_variants"):
         make_mjx_env("MjQuad-ForestRandom-v0", track="forest_random_0")
+    # Their store records nothing, so failure-focused starts would change nothing: refused.
+    with pytest.raises(ValueError, match="checkpoint_failure_focus = 0.5 needs a checkpoint "
+                                         "store that records states"):
+        get_spec("MjQuad-ForestRandom-v0").world(num_variants=2, first_seed=5,
+                                                 checkpoint_failure_focus=0.5)
 
 
 # ----- evaluation -----

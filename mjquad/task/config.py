@@ -119,10 +119,10 @@ class TaskConfig:
     checkpoint_spacing_m: float = 1.0  # one checkpoint per metre of guiding path
     checkpoint_store_probability: float = 0.1  # chance to store the state when passing one
     checkpoint_reset_probability: float = 0.5  # chance to start from a stored checkpoint
-    # Failure-focused starts (our deviation; mjquad.task.checkpoints): the fraction of checkpoint
-    # starts drawn in proportion to where each env's recent episodes failed, the checkpoint
-    # lookback_m behind the furthest point a failed episode reached, each ended episode
-    # weighting the earlier ones by decay. 0: the thesis's uniform pick.
+    # Failure-focused starts (our deviation; mjquad.task.checkpoints), off at 0, the thesis's
+    # uniform pick: the fraction of checkpoint starts drawn where each env's recent episodes
+    # failed. A failed episode scores the checkpoint lookback_m behind the furthest point it
+    # reached; every ended episode weights the earlier scores by decay.
     checkpoint_failure_focus: float = 0.0
     checkpoint_failure_lookback_m: float = 2.0
     checkpoint_failure_decay: float = 0.9

@@ -17,7 +17,7 @@ from mjquad.quad.model import DepthCameraConfig, build_model
 from mjquad.quad.params import Platform, load_platform
 from mjquad.scene import Scene, load_scene
 from mjquad.task.checkpoints import drag_range
-from mjquad.task.config import TaskConfig, default_task_config
+from mjquad.task.config import TaskConfig, TaskConfigError, default_task_config
 from mjquad.task.step import TaskContext
 from mjquad.task.tracks import TrackBank, TrackBankError, build_track_bank
 from mjquad.world.tracks import load_track
@@ -78,6 +78,11 @@ def build_task_world(scene: Scene, tracks: Sequence, config: TaskConfig | None =
     """
     config = config if config is not None else default_task_config()
     platform = platform if platform is not None else load_platform()
+    if trunks is not None and config.checkpoint_failure_focus > 0:
+        raise TaskConfigError(
+            f"task config: checkpoint_failure_focus = {config.checkpoint_failure_focus!r} needs a "
+            "checkpoint store that records states, and procedural worlds (a new variant every "
+            "episode) keep a fixed one; set it to 0 for this env")
     bank = build_track_bank(tracks, config.checkpoint_spacing_m)
     camera = DepthCameraConfig(fovy_deg=config.depth_fov_deg, pitch_deg=config.depth_pitch_deg,
                                max_range_m=config.depth_max_range_m)
