@@ -217,7 +217,7 @@ def pick_checkpoint(count, uniform, scores=None, focused=None, xp=np):
     if scores is None:
         return uniform_pick
     slots = xp.arange(scores.shape[-1])[None, :]
-    weights = xp.where(slots < count[:, None], xp.maximum(scores, 0.0), 0.0)
+    weights = xp.where(slots < count[:, None], scores, 0.0)  # scores are >= 0
     total = xp.sum(weights, axis=-1)  # (N,)
     cumulative = xp.cumsum(weights, axis=-1)
     # Entries of zero weight never come first: their cumulative sum equals the one before.

@@ -165,10 +165,8 @@ class TaskConfig:
         _check_positive("depth_max_range_m", self.depth_max_range_m)
         _check_positive("depth_fov_deg", self.depth_fov_deg)
         _check_positive("checkpoint_spacing_m", self.checkpoint_spacing_m)
-        lookback = self.checkpoint_failure_lookback_m
-        if not (isinstance(lookback, (int, float)) and math.isfinite(lookback) and lookback >= 0):
-            raise TaskConfigError(f"task config: checkpoint_failure_lookback_m must be a finite "
-                                  f"number >= 0 (m), got {lookback!r}")
+        _check_non_negative("checkpoint_failure_lookback_m", self.checkpoint_failure_lookback_m,
+                            " (m)")
         _check_positive("visible_point_step_m", self.visible_point_step_m)
         _check_positive("visible_point_max_ahead_m", self.visible_point_max_ahead_m)
         _check_positive("visible_point_los_step_m", self.visible_point_los_step_m)
@@ -198,10 +196,7 @@ class TaskConfig:
     def _check_sensor_models(self) -> None:
         for name in ("depth_noise_std_fraction", "velocity_noise_std_mps",
                      "attitude_noise_std_rad"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise TaskConfigError(f"task config: {name} must be a finite number >= 0, "
-                                      f"got {value!r}")
+            _check_non_negative(name, getattr(self, name))
         if not (isinstance(self.depth_dropout_probability, (int, float))
                 and 0.0 <= self.depth_dropout_probability <= 1.0):
             raise TaskConfigError(f"task config: depth_dropout_probability must be in [0, 1], "
@@ -379,6 +374,13 @@ def _is_number(value) -> bool:
 def _check_positive(name: str, value: float) -> None:
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
         raise TaskConfigError(f"task config: {name} must be a finite number > 0, got {value!r}")
+
+
+def _check_non_negative(name: str, value: float, unit: str = "") -> None:
+    """unit: shown after the bound, e.g. " (m)"."""
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+        raise TaskConfigError(f"task config: {name} must be a finite number >= 0{unit}, "
+                              f"got {value!r}")
 
 
 def _check_schedule(schedule) -> None:
