@@ -17,10 +17,10 @@ from mjquad.paths import policies_dir
 # runs); a change that slows a policy by more than 10 % fails below. Raise these when faster ones
 # ship. The tracks whose shipped attempt is at 0 % (office_3, obstacle_course_2) are not here.
 SHIPPED_MEAN_SPEED_MPS = {
-    "forest_0": 17.02, "forest_1": 17.93, "forest_2": 11.43, "forest_3": 14.62,
+    "forest_0": 17.02, "forest_1": 17.93, "forest_2": 11.58, "forest_3": 14.62,
     "office_0": 15.11, "office_1": 8.07, "office_2": 8.65,
     "racing_0": 10.35, "racing_1": 11.33, "racing_2": 9.46, "racing_3": 10.88,
-    "obstacle_course_0": 7.72, "obstacle_course_1": 7.57, "obstacle_course_3": 8.67,
+    "obstacle_course_0": 8.02, "obstacle_course_1": 7.84, "obstacle_course_3": 8.67,
 }
 # forest_0.randomized.npz under its training randomization, `mjquad eval --runs 30` when it shipped.
 RANDOMIZED_FOREST_0_MEAN_SPEED_MPS = 13.74
