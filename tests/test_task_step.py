@@ -201,6 +201,39 @@ def test_progress_stops_at_a_waypoint_not_yet_passed():
     assert results[-1].info["arclength_m"][0] == pytest.approx(6.0 + 0.5 + 0.5)
 
 
+# office_3's first door in miniature: the way in along +x passes the waypoint at 5.4 m and turns
+# back 0.6 m later; the way out starts 0.14 m beside the way in (at 4.72 m) and leaves it slowly.
+DOORWAY = synthetic_track("doorway", [[0, 0, 1], [6, 0, 1], [4.72, 0.14, 1], [0, 0.34, 1]],
+                          [[5.4, 0, 1], [0, 0.34, 1]], [[1, 0, 0], [-1, 0, 0]], [0.3, 1.0])
+
+
+@pytest.mark.parametrize("behind_m, first_paid_x_m", [(1.0, 4.66), (0.25, 5.50)])
+def test_progress_on_the_way_back_out_of_a_doorway_waits_for_the_search_window(behind_m,
+                                                                                first_paid_x_m):
+    """Out to 5.82 m and straight back along the line of the way in, 0.02 m per step. The way
+    in is searched down to 5.82 m - b (b = path_search_behind_m): back at x it lies
+    (5.82 - b - x) away. The way out lies 0.14 (6 - x) / 1.28 off the line, 0.1088 (6 - x)
+    square to itself (times 1.28 / 1.2876). It is nearer, and pays, only once
+    x < (5.82 - b - 0.6525) / 0.8912: 4.676 m with the default b = 1 m (the step to 4.66 m,
+    1.16 m back), 5.518 m with 0.25 m (the step to 5.50 m, 0.32 m back). Until then nothing is
+    paid; then the ground from the furthest point to the way out's closest point is paid at once
+    (README, "Speed", office_3)."""
+    config = default_task_config(observation="privileged", path_search_behind_m=behind_m)
+    out = [k * 0.02 for k in range(292)]  # to 5.82 m
+    back = [5.82 - k * 0.02 for k in range(1, 91)]  # to 4.02 m
+    results = fly_positions(config, trunk_world(DOORWAY), [[x, 0.0, 1.0] for x in out + back])
+    assert int(results[-1].info["waypoints_passed"][0]) == 1
+    flown_back = list(zip(back, results[len(out) - 1:]))
+    unpaid = [x for x, r in flown_back if r.terms["progress"][0] == 0.0]
+    first_x, first = next((x, r) for x, r in flown_back if r.terms["progress"][0] > 0.0)
+    assert first_x == pytest.approx(first_paid_x_m)
+    assert unpaid == pytest.approx([x for x in back if x > first_paid_x_m + 1e-9])
+    # Onto the way out at its closest point, 6 m plus the way out's run back to x.
+    closest_out_m = 6.0 + (6.0 - first_x) * 1.2876 / 1.28
+    assert first.info["arclength_m"][0] == pytest.approx(closest_out_m, abs=0.01)
+    paid_at_once_m = closest_out_m - 5.82
+    assert first.terms["progress"][0] > 0.9 * paid_at_once_m
+
 def test_progress_pays_only_for_new_ground():
     """Forward to 2 m, back to 1.5 m, forward to 2.5 m on the path: progress is paid for the
     2.5 m reached, once; the steps back and the 0.5 m flown again earn nothing and cost nothing."""
