@@ -234,6 +234,7 @@ def test_progress_on_the_way_back_out_of_a_doorway_waits_for_the_search_window(b
     paid_at_once_m = closest_out_m - 5.82
     assert first.terms["progress"][0] > 0.9 * paid_at_once_m
 
+
 def test_progress_pays_only_for_new_ground():
     """Forward to 2 m, back to 1.5 m, forward to 2.5 m on the path: progress is paid for the
     2.5 m reached, once; the steps back and the 0.5 m flown again earn nothing and cost nothing."""

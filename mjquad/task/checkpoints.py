@@ -100,15 +100,19 @@ def initial_checkpoint_store(bank: TrackBank, num_envs: int, hover_rotor_speed_r
     )
 
 
+def checkpoint_behind(bank: TrackBank, arclength_m, xp=np):
+    """Index of the last checkpoint at or behind arclength_m, int32: checkpoint c sits at
+    arclength (c + 1) * spacing, so -1 before the first. Not capped at the track's count."""
+    return xp.floor(arclength_m / bank.checkpoint_spacing_m).astype(xp.int32) - 1
+
+
 def passed_checkpoint(bank: TrackBank, track_id, prev_arclength_m, arclength_m, xp=np):
     """Index of the checkpoint passed this step (moving forward along the path), or -1. (N,).
 
-    Checkpoint c sits at arclength (c + 1) * spacing; steps are much shorter than the spacing,
-    so at most one is passed per step.
+    Steps are much shorter than the checkpoint spacing, so at most one is passed per step.
     """
-    spacing = bank.checkpoint_spacing_m
-    index_now = xp.floor(arclength_m / spacing).astype(xp.int32) - 1  # last checkpoint behind
-    index_before = xp.floor(prev_arclength_m / spacing).astype(xp.int32) - 1
+    index_now = checkpoint_behind(bank, arclength_m, xp)
+    index_before = checkpoint_behind(bank, prev_arclength_m, xp)
     valid = (index_now > index_before) & (index_now >= 0) & (
         index_now < bank.checkpoint_count[track_id])
     return xp.where(valid, index_now, -1)
@@ -180,9 +184,8 @@ def record_checkpoints(store: CheckpointStore, track_id, checkpoint_index, store
 def failed_checkpoint(bank: TrackBank, track_id, furthest_arclength_m, lookback_m: float, xp=np):
     """The checkpoint lookback_m behind the furthest arclength an episode reached (N,) int32;
     -1 where that lies before the first checkpoint (the track start covers it)."""
-    spacing = bank.checkpoint_spacing_m
-    index = xp.floor((furthest_arclength_m - lookback_m) / spacing).astype(xp.int32) - 1
-    index = xp.minimum(index, bank.checkpoint_count[track_id] - 1)
+    index = xp.minimum(checkpoint_behind(bank, furthest_arclength_m - lookback_m, xp),
+                       bank.checkpoint_count[track_id] - 1)
     return xp.where(index >= 0, index, -1)
 
 
