@@ -40,9 +40,19 @@ def test_compiled_closest_point_equals_the_numpy_expression():
     lo = rng.uniform(-5.0, 30.0, count)
     hi = lo + rng.uniform(-2.0, 10.0, count)  # some empty ranges (hi < lo)
     hi[8:12] = np.nan
+    velocity = rng.normal(0.0, 3.0, (count, 3))
+    velocity[12:16] *= 0.1  # below 1 m/s: the share against the path is scaled down
+    velocity[16:18] = 0.0
+    velocity[18] = np.nan
     for search in ((lo, hi), None, (lo, np.inf)):
         want = closest_point_on_path(track_path_of(paths, path_id), points, np, search)
         got = closest_point_on_paths(paths, path_id, points, search)
+        for ours, theirs in zip(got, want):
+            np.testing.assert_array_equal(ours, theirs)
+        # Ranked with the direction of flight (TaskConfig.path_direction_weight_m).
+        want = closest_point_on_path(track_path_of(paths, path_id), points, np, search, velocity,
+                                     0.5)
+        got = closest_point_on_paths(paths, path_id, points, search, velocity, 0.5)
         for ours, theirs in zip(got, want):
             np.testing.assert_array_equal(ours, theirs)
 

@@ -169,13 +169,14 @@ def test_compiled_visible_point_equals_the_numpy_search(family):
     on_path = point_at_arclength(track_path(world.bank, track_id), arclength_m)
     position_m = on_path + rng.normal(0.0, [1.5, 1.5, 0.7], (count, 3))
     position_m[:3] = np.nan
+    velocity_mps = np.zeros((count, 3))
     next_waypoint = np.zeros(count, dtype=np.int32)
     blocked = 0
     for nthread in (1, 2):
-        fast = _guidance(config, context, track_id, next_waypoint, position_m, arclength_m, np,
-                         nthread, compiled=True)
-        plain = _guidance(config, context, track_id, next_waypoint, position_m, arclength_m, np,
-                          nthread, compiled=False)
+        fast = _guidance(config, context, track_id, next_waypoint, position_m, velocity_mps,
+                         arclength_m, np, nthread, compiled=True)
+        plain = _guidance(config, context, track_id, next_waypoint, position_m, velocity_mps,
+                          arclength_m, np, nthread, compiled=False)
         for ours, theirs in zip(fast, plain):
             np.testing.assert_array_equal(ours, theirs)
         ahead = np.linalg.norm(fast[2] - position_m, axis=-1)

@@ -89,6 +89,8 @@ def test_eval_mode_never_resets_from_checkpoints():
         ({"checkpoint_failure_decay": -0.1}, "checkpoint_failure_decay must be in \\[0, 1\\], got -0.1"),
         ({"checkpoint_failure_lookback_m": float("inf")},
          "checkpoint_failure_lookback_m must be a finite number >= 0 \\(m\\), got inf"),
+        ({"path_direction_weight_m": -0.5},
+         "path_direction_weight_m must be a finite number >= 0 \\(m\\), got -0.5"),
         ({"no_such_field": 1}, "no_such_field"),
     ],
 )

@@ -1,6 +1,7 @@
 """The shared task step on a scripted flight: waypoint pass, crash where the SDF says, visible
 guiding-path point, truncation, checkpoint store, and NumPy vs JAX (jit) agreement."""
 
+import functools
 import types
 
 import jax
@@ -68,14 +69,23 @@ def physics_at(x_m, speed_mps=4.0):
 NO_HITS = np.full((1, 144), -1.0)
 
 
-def fly_positions(config, context, positions):
-    """Step the task through the given positions (4 m/s along +x, level); the step results."""
+def fly_positions(config, context, positions, velocities=None, xp=np):
+    """Step the task through the given positions (4 m/s along +x, level, unless velocities,
+    one per position after the first, say otherwise); the step results. xp=jnp: the jitted
+    jax.numpy step, float32."""
     state, _ = begin_episodes(config, context, start_at(positions[0]), NO_HITS, 5.0)
     store = initial_checkpoint_store(context.bank, 1, HOVER)
+    step = functools.partial(task_step, config, context)
+    if xp is jnp:
+        state, store = jax.tree_util.tree_map(jnp.asarray, (state, store))
+        jax_context = context_as(context, jnp)
+        step = jax.jit(lambda *args: task_step(config, jax_context, *args, xp=jnp))
     results = []
-    for position in positions[1:]:
+    for k, position in enumerate(positions[1:]):
         physics = physics_at(0.0)._replace(position_m=np.array([position], dtype=float))
-        results.append(task_step(config, context, state, physics, NO_HITS, store, np.zeros(1)))
+        if velocities is not None:
+            physics = physics._replace(velocity_mps=np.array([velocities[k]], dtype=float))
+        results.append(step(state, physics, NO_HITS, store, np.zeros(1)))
         state = results[-1].state
     return results
 
@@ -235,6 +245,43 @@ def test_progress_on_the_way_back_out_of_a_doorway_waits_for_the_search_window(b
     assert first.terms["progress"][0] > 0.9 * paid_at_once_m
 
 
+def doorway_way_out_arclength_m(x_m, y_m):
+    """Arclength of the point of DOORWAY's way out, (6, 0) to (4.72, 0.14), closest to (x, y)."""
+    return 6.0 + ((x_m - 6.0) * -1.28 + y_m * 0.14) / np.hypot(1.28, 0.14)
+
+
+def test_progress_through_a_doorway_follows_the_direction_of_flight():
+    """In along y = 0.08 m (nearer the way out than the way in once past 5.27 m) to 5.82 m at
+    4 m/s, then straight back at 4 m/s. Ranked by distance alone, the way out is taken on the
+    way in and paid at once; with path_direction_weight_m = 0.5 the leg that runs against the
+    velocity is ranked 0.5 m further: the way in is followed to the turn and the way back is paid
+    from its first step (README, "Speed", office_3)."""
+    out = [[k * 0.02, 0.08, 1.0] for k in range(292)]  # to 5.82 m
+    back = [[5.82 - k * 0.02, 0.08, 1.0] for k in range(1, 46)]  # to 4.92 m
+    velocities = [[4.0, 0.0, 0.0]] * (len(out) - 1) + [[-4.0, 0.0, 0.0]] * len(back)
+    plain = fly_positions(default_task_config(observation="privileged"), trunk_world(DOORWAY),
+                          out + back, velocities)
+    # Past the waypoint (5.4 m) the plain search jumps onto the way out, 0.5 m and more ahead.
+    assert max(r.info["arclength_m"][0] for r in plain[:len(out) - 1]) > 6.5
+    config = default_task_config(observation="privileged", path_direction_weight_m=0.5)
+    results = fly_positions(config, trunk_world(DOORWAY), out + back, velocities)
+    assert int(results[-1].info["waypoints_passed"][0]) == 1
+    for (x, _, _), result in zip(out[1:], results):
+        assert result.info["arclength_m"][0] == pytest.approx(x)
+        # 0.02 m at 4 m/s (s_sp 1), 0.08 m off the path: 0.02 * (1 - 0.08 / 2).
+        assert result.terms["progress"][0] == pytest.approx(0.02 * 0.96)
+    flown_back = results[len(out) - 1:]
+    arclengths = [r.info["arclength_m"][0] for r in flown_back]
+    assert arclengths == pytest.approx([doorway_way_out_arclength_m(x, y) for x, y, _ in back])
+    assert all(r.terms["progress"][0] > 0.0 for r in flown_back)
+    # The first step back is paid from 5.82 m to the way out beside it, 6.21 m.
+    assert arclengths[0] - 5.82 == pytest.approx(0.388, abs=1e-3)
+    # The MJX backend's jax.numpy step ranks the legs alike, in float32.
+    jax_results = fly_positions(config, trunk_world(DOORWAY), out + back, velocities, jnp)
+    np.testing.assert_allclose([float(r.info["arclength_m"][0]) for r in jax_results],
+                               [r.info["arclength_m"][0] for r in results], atol=1e-5)
+
+
 def test_progress_pays_only_for_new_ground():
     """Forward to 2 m, back to 1.5 m, forward to 2.5 m on the path: progress is paid for the
     2.5 m reached, once; the steps back and the 0.5 m flown again earn nothing and cost nothing."""
@@ -267,8 +314,9 @@ def test_passing_a_checkpoint_stores_the_state():
 REWARD_ATOL_FLOAT32 = 1e-3
 
 
-def test_numpy_and_jax_steps_agree_in_float32():
-    config = default_task_config()
+@pytest.mark.parametrize("direction_weight_m", [0.0, 0.5])
+def test_numpy_and_jax_steps_agree_in_float32(direction_weight_m):
+    config = default_task_config(path_direction_weight_m=direction_weight_m)
     context = trunk_world()
     reference = scripted_flight(config, context, np, numpy_step(config, context))
     jax_ctx = context_as(context, jnp)

@@ -31,10 +31,12 @@ def _float64(array) -> np.ndarray:
     return np.ascontiguousarray(array, dtype=np.float64)
 
 
-def closest_point_on_paths(paths, path_id, points_m, arclength_range_m):
-    """closest_point_on_path(track_path(bank, path_id), points_m, xp=np, arclength_range_m) for
-    the bank's PathArrays `paths` (fields (P, S, ...)), path_id (N,) int, points_m (N, 3) and
-    the range (lo, hi), each (N,) or (), or None for the whole path.
+def closest_point_on_paths(paths, path_id, points_m, arclength_range_m, velocity_mps=None,
+                           direction_weight_m: float = 0.0):
+    """closest_point_on_path(track_path(bank, path_id), points_m, xp=np, arclength_range_m,
+    velocity_mps, direction_weight_m) for the bank's PathArrays `paths` (fields (P, S, ...)),
+    path_id (N,) int, points_m (N, 3), the range (lo, hi), each (N,) or (), or None for the whole
+    path, and velocity_mps (N, 3) (used where direction_weight_m > 0).
     Returns (point (N, 3), arclength (N,), distance (N,)), m."""
     points_m = _float64(points_m)
     count = points_m.shape[0]
@@ -52,15 +54,23 @@ def closest_point_on_paths(paths, path_id, points_m, arclength_range_m):
     if arclength_range_m is not None:
         lo, hi = (np.ascontiguousarray(np.broadcast_to(np.asarray(bound, np.float64), (count,)))
                   for bound in arclength_range_m)
+    velocity = None
+    if direction_weight_m > 0:
+        velocity = _float64(velocity_mps)
+        if velocity.shape != (count, 3):
+            raise ValueError(f"closest_point_on_paths: velocities {velocity.shape} do not fit "
+                             f"{count} points")
     point = np.empty((count, 3))
     arclength = np.empty(count)
     distance = np.empty(count)
     closest = _function("mjq_closest_point_on_path",
-                        [_POINTER] * 4 + [_INT, _POINTER, _SIZE] + [_POINTER] * 6)
+                        [_POINTER] * 4 + [_INT, _POINTER, _SIZE] + [_POINTER] * 4 + [_DOUBLE]
+                        + [_POINTER] * 3)
     closest(
         seg_start.ctypes.data, seg_vec.ctypes.data, seg_len.ctypes.data, cum_len.ctypes.data,
         num_segments, path_id.ctypes.data, count, points_m.ctypes.data,
         None if lo is None else lo.ctypes.data, None if hi is None else hi.ctypes.data,
+        None if velocity is None else velocity.ctypes.data, float(direction_weight_m),
         point.ctypes.data, arclength.ctypes.data, distance.ctypes.data)
     return point, arclength, distance
 

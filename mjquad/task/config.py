@@ -93,6 +93,12 @@ class TaskConfig:
     # its fifth waypoint: legs 0.5 m apart) is not taken for the way in.
     path_search_behind_m: float = 1.0
     path_search_ahead_m: float = 5.0
+    # > 0: within that range, a path point is ranked by its distance plus this weight (m) times
+    # the share of the drone's velocity that runs against the path there (geometry.
+    # closest_point_on_path). 0 (the thesis's plain closest point): where the path doubles back
+    # on itself, a drone crossing into a doorway a few cm nearer the way out is paid the whole
+    # way in and out at once, then nothing for turning back (README, "Speed", office_3).
+    path_direction_weight_m: float = 0.0
     # Penalties (orientation, angular velocity, velocity, obstacle avoidance) are multiplied by
     # this factor in the first `reduced_penalty_steps` steps of an episode (§5.1: lowered, no
     # value given); a hover start is slow and unaligned, which these terms would punish.
@@ -161,6 +167,7 @@ class TaskConfig:
         _check_positive("d_gp_max_m", self.d_gp_max_m)
         _check_positive("path_search_behind_m", self.path_search_behind_m)
         _check_positive("path_search_ahead_m", self.path_search_ahead_m)
+        _check_non_negative("path_direction_weight_m", self.path_direction_weight_m, " (m)")
         _check_positive("velocity_penalty_max_excess_mps", self.velocity_penalty_max_excess_mps)
         _check_positive("depth_max_range_m", self.depth_max_range_m)
         _check_positive("depth_fov_deg", self.depth_fov_deg)

@@ -147,18 +147,22 @@ def _path_search_range(config: TaskConfig, bank: TrackBank, track_id, next_waypo
 
 
 def _guidance(config: TaskConfig, context: TaskContext, track_id, next_waypoint, position_m,
-              furthest_arclength_m, xp, nthread=1, compiled=True):
-    """Closest guiding-path point in the search range (_path_search_range) and the furthest
-    visible one, for each environment."""
+              velocity_mps, furthest_arclength_m, xp, nthread=1, compiled=True):
+    """Closest guiding-path point in the search range (_path_search_range), ranked with the
+    direction of flight where TaskConfig.path_direction_weight_m > 0, and the furthest visible
+    one, for each environment."""
     search = _path_search_range(config, context.bank, track_id, next_waypoint,
                                 furthest_arclength_m, xp)
+    weight = config.path_direction_weight_m
     fast = xp is np and compiled and _is_float64(position_m, context.bank.path.seg_vec)
     if fast:
         _, arclength_m, distance_m = closest_point_on_paths(context.bank.path, track_id,
-                                                            position_m, search)
+                                                            position_m, search, velocity_mps,
+                                                            weight)
     else:
         path = track_path(context.bank, track_id)  # (N, Pmax, ...)
-        _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp, search)
+        _, arclength_m, distance_m = closest_point_on_path(path, position_m, xp, search,
+                                                           velocity_mps, weight)
     visible_m = None
     if fast:
         visible_m = _furthest_visible_point_compiled(config, context, track_id, position_m,
@@ -253,8 +257,8 @@ def begin_episodes(config: TaskConfig, context: TaskContext, start: EpisodeStart
                            start.body_rates_radps, start.rotor_speeds_radps)
     rotation = rotation_matrix_from_quaternion(physics.quaternion, xp)
     arclength_m, _, visible_m = _guidance(config, context, start.track_id, start.next_waypoint,
-                                          physics.position_m, start.arclength_m, xp, nthread,
-                                          compiled)
+                                          physics.position_m, physics.velocity_mps,
+                                          start.arclength_m, xp, nthread, compiled)
     next_waypoint_m, _ = _next_waypoint_position(context.bank, start.track_id, start.next_waypoint,
                                                  xp)
     observation, _, _ = _observe(config, context, physics, rotation, next_waypoint_m, visible_m,
@@ -296,8 +300,9 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
     # Searching around the furthest arclength reached, not the last one, keeps the estimate
     # from sliding backwards step by step (along a hairpin's other leg, say).
     arclength_m, distance_m, visible_m = _guidance(config, context, track_id, state.next_waypoint,
-                                                   physics.position_m, state.furthest_arclength_m,
-                                                   xp, nthread, compiled)
+                                                   physics.position_m, physics.velocity_mps,
+                                                   state.furthest_arclength_m, xp, nthread,
+                                                   compiled)
 
     # Waypoint passing (eq. 3.20), only while a waypoint is left.
     waypoint_m, waypoint_index = _next_waypoint_position(bank, track_id, state.next_waypoint, xp)

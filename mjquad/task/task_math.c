@@ -36,13 +36,16 @@ static inline double safe_divide(double numerator, double denominator) {
 // segments: seg_start, seg_vec (npath, nseg, 3), seg_len (npath, nseg), cum_len (npath,
 // nseg + 1)), the closest path point whose arclength lies in [range_lo[i], range_hi[i]]
 // (range_lo NULL: the whole path): out_point (n x 3), out_arclength (n), out_distance (n).
-// Ties go to the earliest segment; a NaN distance wins (np.argmin); where no segment meets the
-// range, segment 0's clipped point.
+// With velocities (n x 3) and direction_weight > 0, segments are ranked by distance plus
+// direction_weight * max(0, -(seg_vec . v)) / (seg_len * max(|v|, 1)), as geometry.py ranks
+// them; the distance returned is the plain one. Ties go to the earliest segment; a NaN rank wins
+// (np.argmin); where no segment meets the range, segment 0's clipped point.
 void mjq_closest_point_on_path(const double* seg_start, const double* seg_vec,
                                const double* seg_len, const double* cum_len, int nseg,
                                const int* path_id, ptrdiff_t n, const double* points,
-                               const double* range_lo, const double* range_hi, double* out_point,
-                               double* out_arclength, double* out_distance) {
+                               const double* range_lo, const double* range_hi,
+                               const double* velocities, double direction_weight,
+                               double* out_point, double* out_arclength, double* out_distance) {
   for (ptrdiff_t i = 0; i < n; i++) {
     const ptrdiff_t path = path_id[i];
     const double* start = seg_start + 3 * (ptrdiff_t)nseg * path;
@@ -50,6 +53,14 @@ void mjq_closest_point_on_path(const double* seg_start, const double* seg_vec,
     const double* len = seg_len + (ptrdiff_t)nseg * path;
     const double* cum = cum_len + (ptrdiff_t)(nseg + 1) * path;
     const double* p = points + 3 * i;
+    const int ranks_direction = velocities != NULL && direction_weight > 0;
+    const double* velocity = ranks_direction ? velocities + 3 * i : NULL;
+    double speed = 1.0;
+    if (ranks_direction) {
+      const double norm = sqrt(velocity[0] * velocity[0] + velocity[1] * velocity[1] +
+                               velocity[2] * velocity[2]);
+      speed = np_maximum(norm, 1.0);
+    }
     int best = -1;
     double best_search = 0.0, best_arclength = 0.0, best_distance = 0.0;
     double best_foot[3] = {0.0, 0.0, 0.0};
@@ -73,7 +84,13 @@ void mjq_closest_point_on_path(const double* seg_start, const double* seg_vec,
       const double foot[3] = {a[0] + t * v[0], a[1] + t * v[1], a[2] + t * v[2]};
       const double d[3] = {p[0] - foot[0], p[1] - foot[1], p[2] - foot[2]};
       const double distance = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-      const double search = in_window ? distance : INFINITY;
+      double rank = distance;
+      if (ranks_direction) {
+        const double along_velocity = v[0] * velocity[0] + v[1] * velocity[1] + v[2] * velocity[2];
+        const double against = safe_divide(np_maximum(-along_velocity, 0.0), len[s] * speed);
+        rank = distance + direction_weight * against;
+      }
+      const double search = in_window ? rank : INFINITY;
       // np.argmin: the first NaN, else the first minimum.
       if (best < 0 || (!isnan(best_search) && (isnan(search) || search < best_search))) {
         best = s;

@@ -66,7 +66,8 @@ def _safe_divide(numerator, denominator, xp):
     return xp.where(nonzero, numerator / xp.where(nonzero, denominator, 1.0), 0.0)
 
 
-def closest_point_on_path(path: PathArrays, p, xp=np, arclength_range_m=None):
+def closest_point_on_path(path: PathArrays, p, xp=np, arclength_range_m=None, velocity_mps=None,
+                          direction_weight_m: float = 0.0):
     """Closest point on the polyline to each query point.
 
     path: PathArrays whose batch dims broadcast with those of `p`.
@@ -74,6 +75,13 @@ def closest_point_on_path(path: PathArrays, p, xp=np, arclength_range_m=None):
     arclength_range_m: optional (lo, hi), each () or (...): only the path piece between these
     arclengths is searched, so a point between two distant parts of the path that pass close
     to each other keeps to the part it is on (progress tracking); None: the whole path.
+    velocity_mps (..., 3) and direction_weight_m (a static float >= 0): where the weight is > 0,
+    each segment's point is ranked by its distance plus weight * against, with against =
+    max(0, -(direction . v)) / max(|v|, 1 m/s) for the segment's unit direction: the share of
+    the velocity that runs against the segment, scaled down below 1 m/s. On a path that doubles
+    back on itself (into a doorway and out again, legs 0.1 m apart) the way in and the way out
+    are then told apart by the direction of flight, not by which is a few cm nearer. The
+    returned distance is the plain distance to the chosen point.
     Returns (point (..., 3) m, arclength_m (...) from the path start, distance_m (...)).
     Ties go to the earliest segment, so progress along a path never skips a revisit.
     """
@@ -93,7 +101,14 @@ def closest_point_on_path(path: PathArrays, p, xp=np, arclength_range_m=None):
         t = _safe_divide(arclength - seg_first, path.seg_len, xp)
     foot = path.seg_start + t[..., None] * path.seg_vec  # (..., S, 3)
     dist = xp.linalg.norm(p[..., None, :] - foot, axis=-1)  # (..., S)
-    search = dist if in_window is None else xp.where(in_window, dist, xp.inf)
+    rank = dist
+    if direction_weight_m > 0:
+        velocity = xp.asarray(velocity_mps)
+        along_velocity = xp.sum(path.seg_vec * velocity[..., None, :], axis=-1)  # (..., S)
+        speed = xp.maximum(xp.linalg.norm(velocity, axis=-1), 1.0)[..., None]  # (..., 1)
+        against = _safe_divide(xp.maximum(-along_velocity, 0.0), path.seg_len * speed, xp)
+        rank = dist + direction_weight_m * against
+    search = rank if in_window is None else xp.where(in_window, rank, xp.inf)
     best = xp.argmin(search, axis=-1)[..., None]  # (..., 1)
     point = xp.take_along_axis(foot, best[..., None], axis=-2)[..., 0, :]
     arclength_m = xp.take_along_axis(arclength, best, axis=-1)[..., 0]
