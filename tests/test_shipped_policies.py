@@ -4,7 +4,7 @@ at least 90 % of its mean speed, so that a change of the task, the observation o
 that breaks or slows one of them cannot land unnoticed. The speed-capped generalizing policy is
 held the same way on three shipped forests it never trained on, the long-schedule one on forest_0
 and office_0, and the minimum-time RL
-baselines of the racing tracks on theirs."""
+baselines of the racing tracks and office_3 on theirs."""
 
 import pytest
 
@@ -15,10 +15,10 @@ from mjquad.paths import policies_dir
 # Mean speed (m/s) of each shipped policy over the 30 runs of the test below, as measured when it
 # shipped (`mjquad eval --policy policies/<track>.npz --track <track> --runs 30` flies the same
 # runs); a change that slows a policy by more than 10 % fails below. Raise these when faster ones
-# ship. The tracks whose shipped attempt is at 0 % (office_3, obstacle_course_2) are not here.
+# ship. obstacle_course_2, whose shipped attempt is at 0 %, is not here.
 SHIPPED_MEAN_SPEED_MPS = {
     "forest_0": 17.02, "forest_1": 17.93, "forest_2": 11.58, "forest_3": 14.62,
-    "office_0": 15.11, "office_1": 8.07, "office_2": 8.65,
+    "office_0": 15.11, "office_1": 8.07, "office_2": 8.65, "office_3": 5.55,
     "racing_0": 10.35, "racing_1": 11.33, "racing_2": 9.46, "racing_3": 10.88,
     "obstacle_course_0": 8.02, "obstacle_course_1": 7.84, "obstacle_course_3": 8.67,
 }
@@ -32,10 +32,12 @@ GENERALIZING_CAP15_MEAN_SPEED_MPS = {"forest_0": 6.37, "forest_1": 6.49, "forest
 # procedural mixed worlds only: `mjquad generalize --tracks forest_0 office_0 --track-runs 30`
 # gave 30/30 on each at these mean speeds when it shipped (README, Generalization).
 GENERALIZING_800M_MEAN_SPEED_MPS = {"forest_0": 13.12, "office_0": 14.25}
-# policies/<track>.privileged.npz (minimum-time RL, JAX PPO on -v1 with the success-gated limit),
-# `mjquad eval --policy policies/<track>.privileged.npz --track <track> --runs 30` when they
-# shipped: 30/30 each at these mean speeds; the test below flies the first 10 of those runs.
-RACING_MIN_TIME_RL_MEAN_SPEED_MPS = {"racing_0": 11.50, "racing_2": 10.64, "racing_3": 4.76}
+# policies/<track>.privileged.npz (minimum-time RL, JAX PPO on -v1 with the success-gated limit;
+# office_3's with the path point ranked by the direction of flight), `mjquad eval --policy
+# policies/<track>.privileged.npz --track <track> --runs 30` when they shipped: 30/30 each at these
+# mean speeds; the test below flies the first 10 of those runs.
+MIN_TIME_RL_MEAN_SPEED_MPS = {"racing_0": 11.50, "racing_2": 10.64, "racing_3": 4.76,
+                              "office_3": 6.00}
 
 
 def assert_keeps_90_percent(summary, shipped_mean_speed_mps: float, track: str):
@@ -76,9 +78,9 @@ def test_long_schedule_generalizing_policy_flies_unseen_shipped_tracks(track):
     assert_keeps_90_percent(summary, GENERALIZING_800M_MEAN_SPEED_MPS[track], track)
 
 
-@pytest.mark.parametrize("track", sorted(RACING_MIN_TIME_RL_MEAN_SPEED_MPS))
-def test_racing_minimum_time_rl_baseline_keeps_its_success_and_speed(track):
+@pytest.mark.parametrize("track", sorted(MIN_TIME_RL_MEAN_SPEED_MPS))
+def test_minimum_time_rl_baseline_keeps_its_success_and_speed(track):
     summary = evaluate(str(policies_dir() / f"{track}.privileged.npz"), track, runs=10,
                        nthread=2).summary
     assert summary.runs == 10
-    assert_keeps_90_percent(summary, RACING_MIN_TIME_RL_MEAN_SPEED_MPS[track], track)
+    assert_keeps_90_percent(summary, MIN_TIME_RL_MEAN_SPEED_MPS[track], track)

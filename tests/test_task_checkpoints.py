@@ -260,8 +260,8 @@ def test_focused_starts_need_a_store_that_keeps_failures():
                               np.zeros(3), failure_focus=0.5)
 
 
-def test_failure_scores_tool_finds_where_the_shipped_office_3_policy_fails():
-    # The shipped office_3 policy misses the door of waypoint 3 (13.2 m along the path): its
+def test_failure_scores_tool_finds_where_the_office_3_v0_attempt_fails():
+    # The -v0 office_3 attempt misses the door of waypoint 3 (13.2 m along the path): its
     # episodes end 12-13 m along, which scores checkpoint 9 (2 m behind); README, "Where we
     # depart from the thesis".
     import subprocess
@@ -271,8 +271,8 @@ def test_failure_scores_tool_finds_where_the_shipped_office_3_policy_fails():
     root = Path(__file__).resolve().parents[1]
     result = subprocess.run(
         [sys.executable, "tools/failure_scores.py", "--track", "office_3", "--policy",
-         "policies/office_3.npz", "--env", "MjQuad-Office-v0", "--envs", "16", "--steps", "600",
-         "--threads", "1", "--top", "1"],
+         "policies/office_3.v0_attempt.npz", "--env", "MjQuad-Office-v0", "--envs", "16",
+         "--steps", "600", "--threads", "1", "--top", "1"],
         cwd=root, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()

@@ -1,7 +1,7 @@
 """Where a policy fails under training resets: the failure scores of failure-focused checkpoint
 starts (TaskConfig.checkpoint_failure_focus, mjquad.task.checkpoints) after flying it.
 
-    python tools/failure_scores.py --track office_3 --policy policies/office_3.npz \\
+    python tools/failure_scores.py --track office_3 --policy policies/office_3.v0_attempt.npz \\
         --env MjQuad-Office-v0
 
 flies the policy (deterministic) in a CPU vector env with the training resets (half the
