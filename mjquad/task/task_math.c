@@ -86,7 +86,8 @@ void mjq_closest_point_on_path(const double* seg_start, const double* seg_vec,
       const double distance = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
       double rank = distance;
       if (ranks_direction) {
-        const double along_velocity = v[0] * velocity[0] + v[1] * velocity[1] + v[2] * velocity[2];
+        const double along_velocity =
+            v[0] * velocity[0] + v[1] * velocity[1] + v[2] * velocity[2];
         const double against = safe_divide(np_maximum(-along_velocity, 0.0), len[s] * speed);
         rank = distance + direction_weight * against;
       }
