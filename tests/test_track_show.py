@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from mjquad.cli import main as mjquad_main
+from mjquad.track.geometry import path_turn_backs
 from mjquad.track.validate import path_clearance
 
 
@@ -37,3 +38,24 @@ def test_track_show_reports_the_window_of_obstacle_course_2(capsys):
     assert ("closest at [  -4.90,   -0.58,    1.29] (segment 8 of 21), 0.04 m beyond the "
             "collision radius 0.25 m; 1.58 m of the path within the planning clearance "
             "0.40 m") in out
+
+
+def test_path_turn_backs_finds_where_a_path_doubles_back():
+    # Out 1 m along +x, a repeated vertex (skipped), back to (0, 0.1): the turn at vertex 1 is
+    # 180 deg - atan(0.1) = 174.29 deg; the right angle after it is below the 135 deg default.
+    path = [[0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 0.1, 0], [0, 1.1, 0]]
+    turns = path_turn_backs(path)
+    assert [vertex for vertex, _ in turns] == [2]  # the segment after the turn starts there
+    assert turns[0][1] == pytest.approx(180.0 - np.degrees(np.arctan(0.1)))
+    assert [v for v, _ in path_turn_backs(path, min_turn_deg=80.0)] == [2, 3]
+
+
+def test_track_show_names_office_3s_two_doorway_turns(capsys):
+    # office_3's path goes 0.6 m past each door and turns back (README, "Speed").
+    assert mjquad_main(["track", "show", "office_3"]) == 0
+    out = capsys.readouterr().out
+    assert ("turns back: 172 deg at [  -7.26,   -1.68,    1.10], 173 deg at [ -12.91,   -1.68,"
+            "    1.10]") in out
+    assert "path_direction_weight_m=0.5" in out
+    assert mjquad_main(["track", "show", "forest_0"]) == 0
+    assert "turns back" not in capsys.readouterr().out

@@ -88,6 +88,14 @@ def _show(args) -> int:
     print(f"  closest at {_fmt(closest)} (segment {segment} of {len(track.guiding_path) - 1}), "
           f"{clearance - radius_m:.2f} m beyond the collision radius {radius_m:.2f} m; "
           f"{tight_m:.2f} m of the path within the planning clearance {planning_m:.2f} m")
+    turn_backs = geometry.path_turn_backs(track.guiding_path)
+    if turn_backs:
+        places = ", ".join(f"{angle:.0f} deg at {_fmt(track.guiding_path[vertex])}"
+                           for vertex, angle in turn_backs)
+        # office_3's policies, trained with the plain closest point, were paid for the way in and
+        # out of its doors at once and never learned to turn back (README, "Where we depart").
+        print(f"  turns back: {places}; the plain closest point may take the way out for the way "
+              "in there (office_3 learned only with --env-set path_direction_weight_m=0.5)")
     return 0
 
 

@@ -116,6 +116,25 @@ def closest_point_on_path(path: PathArrays, p, xp=np, arclength_range_m=None, ve
     return point, arclength_m, distance_m
 
 
+def path_turn_backs(points, min_turn_deg: float = 135.0):
+    """Inner vertices where the polyline `points` (P, 3) turns by at least min_turn_deg (NumPy):
+    places where the path doubles back on itself, as into a doorway and out again. There the
+    plain closest point cannot tell the way in from the way out (TaskConfig.
+    path_direction_weight_m). Zero-length segments are skipped.
+    Returns [(vertex index, turn angle in degrees)], in path order."""
+    points = np.asarray(points, dtype=float)
+    steps = np.diff(points, axis=0)
+    lengths = np.linalg.norm(steps, axis=-1)
+    kept = np.flatnonzero(lengths > 0)
+    turns = []
+    for before, after in zip(kept[:-1], kept[1:]):
+        cosine = np.dot(steps[before], steps[after]) / (lengths[before] * lengths[after])
+        angle_deg = math.degrees(math.acos(min(1.0, max(-1.0, float(cosine)))))
+        if angle_deg >= min_turn_deg:
+            turns.append((int(after), angle_deg))  # `after` starts at the turning vertex
+    return turns
+
+
 def point_at_arclength(path: PathArrays, arclength_m, xp=np):
     """Point of the path at arclength_m (...,) m, clipped to [0, length]. Returns (..., 3) m."""
     s = xp.clip(xp.asarray(arclength_m), 0.0, path.cum_len[..., -1])  # (...)
