@@ -217,6 +217,11 @@ DOORWAY = synthetic_track("doorway", [[0, 0, 1], [6, 0, 1], [4.72, 0.14, 1], [0,
                           [[5.4, 0, 1], [0, 0.34, 1]], [[1, 0, 0], [-1, 0, 0]], [0.3, 1.0])
 
 
+def doorway_way_out_arclength_m(x_m, y_m):
+    """Arclength of the point of DOORWAY's way out, (6, 0) to (4.72, 0.14), closest to (x, y)."""
+    return 6.0 + ((x_m - 6.0) * -1.28 + y_m * 0.14) / np.hypot(1.28, 0.14)
+
+
 @pytest.mark.parametrize("behind_m, first_paid_x_m", [(1.0, 4.66), (0.25, 5.50)])
 def test_progress_on_the_way_back_out_of_a_doorway_waits_for_the_search_window(behind_m,
                                                                                 first_paid_x_m):
@@ -238,16 +243,11 @@ def test_progress_on_the_way_back_out_of_a_doorway_waits_for_the_search_window(b
     first_x, first = next((x, r) for x, r in flown_back if r.terms["progress"][0] > 0.0)
     assert first_x == pytest.approx(first_paid_x_m)
     assert unpaid == pytest.approx([x for x in back if x > first_paid_x_m + 1e-9])
-    # Onto the way out at its closest point, 6 m plus the way out's run back to x.
-    closest_out_m = 6.0 + (6.0 - first_x) * 1.2876 / 1.28
+    # Onto the way out at its closest point.
+    closest_out_m = doorway_way_out_arclength_m(first_x, 0.0)
     assert first.info["arclength_m"][0] == pytest.approx(closest_out_m, abs=0.01)
     paid_at_once_m = closest_out_m - 5.82
     assert first.terms["progress"][0] > 0.9 * paid_at_once_m
-
-
-def doorway_way_out_arclength_m(x_m, y_m):
-    """Arclength of the point of DOORWAY's way out, (6, 0) to (4.72, 0.14), closest to (x, y)."""
-    return 6.0 + ((x_m - 6.0) * -1.28 + y_m * 0.14) / np.hypot(1.28, 0.14)
 
 
 def test_progress_through_a_doorway_follows_the_direction_of_flight():

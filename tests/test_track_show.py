@@ -41,8 +41,9 @@ def test_track_show_reports_the_window_of_obstacle_course_2(capsys):
 
 
 def test_path_turn_backs_finds_where_a_path_doubles_back():
-    # Out 1 m along +x, a repeated vertex (skipped), back to (0, 0.1): the turn at vertex 1 is
-    # 180 deg - atan(0.1) = 174.29 deg; the right angle after it is below the 135 deg default.
+    # Out 1 m along +x, the turning vertex repeated (vertices 1 and 2; the last copy is named),
+    # back to (0, 0.1): the turn there is 180 deg - atan(0.1) = 174.29 deg; the one of 84.3 deg
+    # at vertex 3 is below the 135 deg default.
     path = [[0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 0.1, 0], [0, 1.1, 0]]
     turns = path_turn_backs(path)
     assert [vertex for vertex, _ in turns] == [2]  # the segment after the turn starts there

@@ -137,9 +137,7 @@ def allocate_durations(knots_m, start_speed_mps: float,
     arclength = np.concatenate([[0.0], np.cumsum(lengths)])  # (K + 1,)
     accel = settings.nominal_acceleration_mps2
     speed = np.minimum(settings.nominal_speed_mps, np.sqrt(start_speed_mps**2 + 2 * accel * arclength))
-    unit = chords / lengths[:, None]
-    cosine = np.clip(np.sum(unit[:-1] * unit[1:], axis=-1), -1.0, 1.0)  # (K - 1,) inner knots
-    curvature = np.arccos(cosine) / (0.5 * (lengths[:-1] + lengths[1:]))
+    curvature = geometry.turn_angles_rad(knots_m) / (0.5 * (lengths[:-1] + lengths[1:]))  # inner knots
     speed[1:-1] = np.minimum(speed[1:-1], np.sqrt(accel / np.maximum(curvature, 1e-9)))
     speed = np.maximum(speed, 1e-3)
     return 2.0 * lengths / (speed[:-1] + speed[1:])

@@ -116,23 +116,26 @@ def closest_point_on_path(path: PathArrays, p, xp=np, arclength_range_m=None, ve
     return point, arclength_m, distance_m
 
 
+def turn_angles_rad(points) -> np.ndarray:
+    """Angle (rad) between the segments before and after each inner vertex of the polyline
+    `points` (P, 3), whose segments must all have length > 0 (NumPy). (P - 2,)."""
+    chords = np.diff(points, axis=0)  # (P - 1, 3)
+    unit = chords / np.linalg.norm(chords, axis=-1)[:, None]
+    return np.arccos(np.clip(np.sum(unit[:-1] * unit[1:], axis=-1), -1.0, 1.0))
+
+
 def path_turn_backs(points, min_turn_deg: float = 135.0):
     """Inner vertices where the polyline `points` (P, 3) turns by at least min_turn_deg (NumPy):
     places where the path doubles back on itself, as into a doorway and out again. There the
     plain closest point cannot tell the way in from the way out (TaskConfig.
-    path_direction_weight_m). Zero-length segments are skipped.
+    path_direction_weight_m). A repeated vertex counts as its last copy.
     Returns [(vertex index, turn angle in degrees)], in path order."""
     points = np.asarray(points, dtype=float)
-    steps = np.diff(points, axis=0)
-    lengths = np.linalg.norm(steps, axis=-1)
-    kept = np.flatnonzero(lengths > 0)
-    turns = []
-    for before, after in zip(kept[:-1], kept[1:]):
-        cosine = np.dot(steps[before], steps[after]) / (lengths[before] * lengths[after])
-        angle_deg = math.degrees(math.acos(min(1.0, max(-1.0, float(cosine)))))
-        if angle_deg >= min_turn_deg:
-            turns.append((int(after), angle_deg))  # `after` starts at the turning vertex
-    return turns
+    # Keep each vertex whose next segment has length (and the last): no zero-length segments.
+    kept = np.flatnonzero(np.append(np.linalg.norm(np.diff(points, axis=0), axis=-1) > 0, True))
+    angles_deg = np.degrees(turn_angles_rad(points[kept]))
+    return [(int(vertex), float(angle)) for vertex, angle in zip(kept[1:-1], angles_deg)
+            if angle >= min_turn_deg]
 
 
 def point_at_arclength(path: PathArrays, arclength_m, xp=np):
