@@ -18,7 +18,7 @@ from mjquad.paths import policies_dir
 # ship. obstacle_course_2, whose shipped attempt is at 0 %, is not here.
 SHIPPED_MEAN_SPEED_MPS = {
     "forest_0": 17.02, "forest_1": 17.93, "forest_2": 11.58, "forest_3": 14.62,
-    "office_0": 15.11, "office_1": 8.07, "office_2": 8.65, "office_3": 5.55,
+    "office_0": 15.11, "office_1": 8.07, "office_2": 8.65, "office_3": 5.79,
     "racing_0": 10.35, "racing_1": 11.33, "racing_2": 9.46, "racing_3": 10.88,
     "obstacle_course_0": 8.02, "obstacle_course_1": 7.84, "obstacle_course_3": 8.67,
 }

@@ -91,6 +91,10 @@ def test_eval_mode_never_resets_from_checkpoints():
          "checkpoint_failure_lookback_m must be a finite number >= 0 \\(m\\), got inf"),
         ({"path_direction_weight_m": -0.5},
          "path_direction_weight_m must be a finite number >= 0 \\(m\\), got -0.5"),
+        ({"training_collision_radius_m": 0.0},
+         "training_collision_radius_m must be a finite number > 0, got 0.0"),
+        ({"training_collision_radius_m": float("nan")},
+         "training_collision_radius_m must be a finite number > 0, got nan"),
         ({"no_such_field": 1}, "no_such_field"),
     ],
 )

@@ -140,6 +140,25 @@ def test_flight_passes_the_waypoint_and_crashes_where_the_sdf_says():
     assert records[10]["terms"]["progress"] == pytest.approx(150.0 * STEP_M)
 
 
+@pytest.mark.parametrize("backend", ["numpy", "jax"])
+def test_a_smaller_training_collision_radius_moves_the_crash_but_not_in_evaluation(backend):
+    # With a 0.15 m training sphere the trunk's surface (x = 8.013 - 0.3 = 7.713 m on this line)
+    # ends the episode once it is nearer than 0.15 m: not at 7.56 m (0.153 m away), at 7.60 m
+    # (0.113 m). eval_mode ignores the curriculum: the platform's 0.25 m, so 7.48 m as above.
+    context = trunk_world()
+    for eval_mode, crash_x_m in ((False, 7.60), (True, 7.48)):
+        config = default_task_config(training_collision_radius_m=0.15, eval_mode=eval_mode)
+        if backend == "jax":
+            jax_ctx = context_as(context, jnp)
+            step = jax.jit(lambda s, p, d, c, u: task_step(config, jax_ctx, s, p, d, c, u, xp=jnp))
+            records = scripted_flight(config, jax_ctx, jnp, step)
+        else:
+            records = scripted_flight(config, context, np, numpy_step(config, context))
+        assert records[-1]["flags"]["collision"] and records[-1]["terms"]["collision"] == -150.0
+        assert records[-1]["x"] == pytest.approx(crash_x_m)
+        assert not records[-2]["flags"]["terminated"]
+
+
 def test_visible_point_stops_before_the_trunk_and_waypoint_is_relative():
     config = default_task_config()
     records = scripted_flight(config, trunk_world(), np,

@@ -132,6 +132,12 @@ class TaskConfig:
     checkpoint_failure_focus: float = 0.0
     checkpoint_failure_lookback_m: float = 2.0
     checkpoint_failure_decay: float = 0.9
+    # A curriculum on the drone's size (our deviation; off at None, the thesis's task): training
+    # episodes end in a collision when the obstacles come nearer than this radius (m) instead of
+    # the platform's collision_radius_m; evaluation (eval_mode) always uses the platform's. A
+    # smaller sphere widens every gap by twice the difference, so a policy can first learn to pass
+    # openings that leave the full-size drone a few centimetres, then be fine-tuned at full size.
+    training_collision_radius_m: float | None = None
     randomize_drag: bool = True  # drag coefficients drawn per episode in the platform's range
     eval_mode: bool = False  # evaluation: eval-enabled tracks, no checkpoint resets, final v_max
 
@@ -172,6 +178,8 @@ class TaskConfig:
         _check_positive("depth_max_range_m", self.depth_max_range_m)
         _check_positive("depth_fov_deg", self.depth_fov_deg)
         _check_positive("checkpoint_spacing_m", self.checkpoint_spacing_m)
+        if self.training_collision_radius_m is not None:
+            _check_positive("training_collision_radius_m", self.training_collision_radius_m)
         _check_non_negative("checkpoint_failure_lookback_m", self.checkpoint_failure_lookback_m,
                             " (m)")
         _check_positive("visible_point_step_m", self.visible_point_step_m)

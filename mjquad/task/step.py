@@ -216,6 +216,15 @@ def visibility_clearance_m(config: TaskConfig, context: TaskContext):
     return context.collision_radius_m + config.visible_line_clearance_m
 
 
+def episode_collision_radius_m(config: TaskConfig, context: TaskContext):
+    """Radius (m) of the sphere whose contact with an obstacle ends the episode: the
+    platform's, or in training the curriculum's smaller or larger one
+    (TaskConfig.training_collision_radius_m). Evaluation always flies the platform's."""
+    if config.eval_mode or config.training_collision_radius_m is None:
+        return context.collision_radius_m
+    return config.training_collision_radius_m
+
+
 def _next_waypoint_position(bank: TrackBank, track_id, next_waypoint, xp):
     """Position of each environment's next waypoint (the last one after success). (N, 3)."""
     index = xp.clip(next_waypoint, 0, bank.waypoint_count[track_id] - 1)  # (N,)
@@ -323,7 +332,7 @@ def task_step(config: TaskConfig, context: TaskContext, state: TaskState, physic
     termination = termination_flags(
         position_m=physics.position_m,
         sdf_at_position_m=context_sdf(context, track_id, physics.position_m, xp, compiled),
-        collision_radius_m=context.collision_radius_m,
+        collision_radius_m=episode_collision_radius_m(config, context),
         distance_to_path_m=distance_m,
         d_gp_max_m=config.d_gp_max_m,
         bounds_lo_m=context.bounds_lo_m,
