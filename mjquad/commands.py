@@ -91,21 +91,34 @@ def _add_generalize(subparsers) -> None:
     parser.add_argument("--plot", type=Path, help="success rate against mean speed, one marker "
                                                   "per policy and a line for the polynomial "
                                                   "speeds, per evaluation set (PNG)")
-    _add_seed_out_threads(parser, "folder for generalization.md and .csv")
+    parser.add_argument("--by-feature", action="store_true",
+                        help="also split the unseen variants' runs by what the worlds are like "
+                             "(trunk density, obstacles, gates, ceiling, waypoints, sharpest "
+                             "turn, height span, path length, start heading): where a policy "
+                             "fails")
+    _add_seed_out_threads(parser, "folder for generalization.md and .csv (and "
+                                  "generalization_by_feature.md and .csv with --by-feature)")
     parser.set_defaults(func=run_generalize)
 
 
 def run_generalize(args) -> int:
-    from mjquad.evaluation.generalize import (generalization_table, markdown_rows,
+    from mjquad.evaluation.generalize import (generalization_tables, markdown_rows,
                                               write_generalization)
+    from mjquad.evaluation.world_features import markdown_feature_rows
 
     pilots = list(args.policy) + [f"polynomial@{speed:g}" for speed in args.polynomial_speeds]
-    rows = generalization_table(pilots, args.forests, args.forest_runs, args.tracks,
-                                args.track_runs, seed=args.seed, nthread=args.threads,
-                                processes=os.cpu_count(), family=args.family)
+    tables = generalization_tables(pilots, args.forests, args.forest_runs, args.tracks,
+                                   args.track_runs, seed=args.seed, nthread=args.threads,
+                                   processes=os.cpu_count(), family=args.family,
+                                   by_feature=args.by_feature)
+    rows = tables.rows
     print(markdown_rows(rows), end="")
+    if tables.feature_rows:
+        print("\nSuccess on the unseen variants by world feature (numeric features in terciles "
+              "of the worlds' values):\n" + markdown_feature_rows(tables.feature_rows), end="")
     if args.out is not None:
-        print("wrote " + ", ".join(str(path) for path in write_generalization(args.out, rows)))
+        written = write_generalization(args.out, rows, tables.feature_rows)
+        print("wrote " + ", ".join(str(path) for path in written))
     if args.plot is not None:
         from mjquad.evaluation.plots import success_against_speed_figure
 

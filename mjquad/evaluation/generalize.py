@@ -9,7 +9,8 @@ environment whose environment i is pinned to its variant. Every run counts once;
 `generalization_table` puts several pilots side by side: one row per pilot (e.g. one policy
 snapshot per speed-curriculum stage) with success rate, mean speed and the share of waypoints
 passed, on the unseen forests and on any named tracks (the forest set's eval tracks, other
-scenes as unknown environments).
+scenes as unknown environments); `generalization_tables` also splits the unseen runs by what
+the worlds are like (mjquad.evaluation.world_features).
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from mjquad.evaluation.pilots import (Pilot, PolicyPilot, evaluation_config, loa
                                       stored_task_config)
 from mjquad.evaluation.report import write_csv
 from mjquad.evaluation.rollout import fly
+from mjquad.evaluation.world_features import (FeatureRow, markdown_feature_rows, success_by_feature,
+                                             world_features)
 from mjquad.scene.random_forest import ForestDistribution, sample_forest_variants
 from mjquad.task.config import TaskConfig
 from mjquad.world import mixed_random
@@ -62,23 +65,15 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
     """
     if num_forests < 1 or runs < 1:
         raise ValueError(f"num_forests and runs must be >= 1, got {num_forests} and {runs}")
-    if family not in FAMILIES:
-        raise ValueError(f"unknown procedural family '{family}'; families: {list(FAMILIES)}")
     pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
-    seeds = range(int(first_seed), int(first_seed) + int(num_forests))
     task_config = evaluation_config(pilot, config)
     platform = pilot_platform(pilot)
+    variants = unseen_variants(pilot, num_forests, first_seed, distribution, processes, family)
     if family in mixed_random.FAMILY_DISTRIBUTIONS:
-        mixed = mixed_random.FAMILY_DISTRIBUTIONS[family]
-        variants = mixed_random.sample_mixed_variants(seeds, mixed, processes,
-                                                      platform.collision_radius_m)
-
         def build(chosen):
-            return mixed_random.variants_world(chosen, task_config, platform, mixed)
+            return mixed_random.variants_world(chosen, task_config, platform,
+                                               mixed_random.FAMILY_DISTRIBUTIONS[family])
     else:
-        variants = sample_forest_variants(seeds, distribution, processes,
-                                          platform.collision_radius_m)
-
         def build(chosen):
             return variants_world(chosen, task_config, platform, distribution)
     if isinstance(pilot, PolicyPilot):
@@ -94,6 +89,21 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
     summary = summarize(results, name, pilot.name, seed)
     mean_count = float(np.mean([result.waypoint_count for result in results]))
     return Evaluation(dataclasses.replace(summary, waypoint_count=mean_count), results, log)
+
+
+def unseen_variants(pilot: Pilot, num_forests: int, first_seed: int = HELD_OUT_FIRST_SEED,
+                    distribution: ForestDistribution = ForestDistribution(),
+                    processes: int | None = None, family: str = "ForestRandom") -> list:
+    """The variants that evaluate_unseen_forests flies (the same arguments): those of seeds
+    first_seed .. + num_forests - 1, drawn (or read from the cache) for the pilot's platform."""
+    if family not in FAMILIES:
+        raise ValueError(f"unknown procedural family '{family}'; families: {list(FAMILIES)}")
+    seeds = range(int(first_seed), int(first_seed) + int(num_forests))
+    radius_m = pilot_platform(pilot).collision_radius_m
+    if family in mixed_random.FAMILY_DISTRIBUTIONS:
+        return mixed_random.sample_mixed_variants(seeds, mixed_random.FAMILY_DISTRIBUTIONS[family],
+                                                  processes, radius_m)
+    return sample_forest_variants(seeds, distribution, processes, radius_m)
 
 
 def _fly_forests(pilot, variants, runs, seed, build, nthread):
@@ -155,13 +165,22 @@ def trained_speed_limit(pilot: Pilot) -> float | None:
     return stored_task_config(policy).speed_limit_mps(progress)
 
 
-def generalization_table(pilots, num_forests: int = 100, forest_runs: int = 1, tracks=(),
-                         track_runs: int = 10, seed: int = 0, nthread: int = 0,
-                         processes: int | None = None,
-                         family: str = "ForestRandom") -> list[GeneralizationRow]:
+@dataclass(frozen=True)
+class GeneralizationTables:
+    rows: list[GeneralizationRow]  # one per pilot and evaluation set
+    # Each pilot's runs on the unseen variants by world feature (empty unless asked for).
+    feature_rows: list[FeatureRow]
+
+
+def generalization_tables(pilots, num_forests: int = 100, forest_runs: int = 1, tracks=(),
+                          track_runs: int = 10, seed: int = 0, nthread: int = 0,
+                          processes: int | None = None, family: str = "ForestRandom",
+                          by_feature: bool = False) -> GeneralizationTables:
     """Rows for every pilot (spec or Pilot): the unseen variants of `family` (FAMILIES) first
-    (none when num_forests is 0, e.g. to fly only the user's own tracks), then each track."""
-    rows = []
+    (none when num_forests is 0, e.g. to fly only the user's own tracks), then each track.
+    by_feature: also split each pilot's unseen runs by the variants' features
+    (mjquad.evaluation.world_features)."""
+    rows, feature_rows = [], []
     for spec in pilots:
         pilot = load_pilot(spec) if isinstance(spec, str) else spec
         limit = trained_speed_limit(pilot)
@@ -169,10 +188,25 @@ def generalization_table(pilots, num_forests: int = 100, forest_runs: int = 1, t
             unseen = evaluate_unseen_forests(pilot, num_forests, forest_runs, seed=seed,
                                              nthread=nthread, processes=processes, family=family)
             rows.append(_row(pilot.name, limit, unseen.summary.track, unseen.runs))
+            if by_feature:
+                variants = unseen_variants(pilot, num_forests, processes=processes,
+                                           family=family)
+                feature_rows += success_by_feature(pilot.name, unseen.runs,
+                                                   [world_features(v) for v in variants],
+                                                   forest_runs)
         for track in tracks:
             flown = evaluate(pilot, track, runs=track_runs, seed=seed, nthread=nthread)
             rows.append(_row(pilot.name, limit, str(track), flown.runs))
-    return rows
+    return GeneralizationTables(rows, feature_rows)
+
+
+def generalization_table(pilots, num_forests: int = 100, forest_runs: int = 1, tracks=(),
+                         track_runs: int = 10, seed: int = 0, nthread: int = 0,
+                         processes: int | None = None,
+                         family: str = "ForestRandom") -> list[GeneralizationRow]:
+    """The rows of generalization_tables (the same arguments), without the feature split."""
+    return generalization_tables(pilots, num_forests, forest_runs, tracks, track_runs, seed,
+                                 nthread, processes, family).rows
 
 
 def _fmt(value, pattern: str) -> str:
@@ -193,10 +227,18 @@ def markdown_rows(rows: list[GeneralizationRow]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_generalization(folder, rows: list[GeneralizationRow]) -> list[Path]:
-    """generalization.md (the markdown_rows table) and generalization.csv in folder."""
+def write_generalization(folder, rows: list[GeneralizationRow],
+                         feature_rows: list[FeatureRow] = ()) -> list[Path]:
+    """generalization.md (the markdown_rows table) and generalization.csv in folder, and
+    generalization_by_feature.md and .csv where there are feature rows."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     table = folder / "generalization.md"
     table.write_text(markdown_rows(rows))
-    return [table, write_csv(folder / "generalization.csv", [asdict(row) for row in rows])]
+    written = [table, write_csv(folder / "generalization.csv", [asdict(row) for row in rows])]
+    if feature_rows:
+        by_feature = folder / "generalization_by_feature.md"
+        by_feature.write_text(markdown_feature_rows(feature_rows))
+        written += [by_feature, write_csv(folder / "generalization_by_feature.csv",
+                                          [asdict(row) for row in feature_rows])]
+    return written
