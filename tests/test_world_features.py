@@ -113,3 +113,12 @@ def test_generalize_by_feature_writes_the_split(tmp_path, capsys):
         assert sum(float(row["success_rate"]) * int(row["runs"]) for row in groups) / 2 == (
             pytest.approx(float(overall["success_rate"])))
     assert "by world feature" in capsys.readouterr().out
+
+
+def test_an_unknown_family_is_refused_with_the_families():
+    from mjquad.evaluation.generalize import FAMILIES, unseen_variants
+    from mjquad.evaluation.pilots import load_pilot
+
+    with pytest.raises(ValueError, match=r"unknown procedural family 'Moon'; families: \[") as error:
+        unseen_variants(load_pilot("polynomial"), 1, family="Moon")
+    assert all(family in str(error.value) for family in FAMILIES)
