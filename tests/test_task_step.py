@@ -117,6 +117,15 @@ def numpy_step(config, context):
         config, context, state, physics, depths, store, u, xp=np)
 
 
+def scripted_flight_on(backend: str, config, context):
+    """scripted_flight with the NumPy step, or with the jitted jax.numpy one (float32)."""
+    if backend == "jax":
+        jax_ctx = context_as(context, jnp)
+        step = jax.jit(lambda s, p, d, c, u: task_step(config, jax_ctx, s, p, d, c, u, xp=jnp))
+        return scripted_flight(config, jax_ctx, jnp, step)
+    return scripted_flight(config, context, np, numpy_step(config, context))
+
+
 def test_flight_passes_the_waypoint_and_crashes_where_the_sdf_says():
     config = default_task_config()
     context = trunk_world()
@@ -148,12 +157,7 @@ def test_a_smaller_training_collision_radius_moves_the_crash_but_not_in_evaluati
     context = trunk_world()
     for eval_mode, crash_x_m in ((False, 7.60), (True, 7.48)):
         config = default_task_config(training_collision_radius_m=0.15, eval_mode=eval_mode)
-        if backend == "jax":
-            jax_ctx = context_as(context, jnp)
-            step = jax.jit(lambda s, p, d, c, u: task_step(config, jax_ctx, s, p, d, c, u, xp=jnp))
-            records = scripted_flight(config, jax_ctx, jnp, step)
-        else:
-            records = scripted_flight(config, context, np, numpy_step(config, context))
+        records = scripted_flight_on(backend, config, context)
         assert records[-1]["flags"]["collision"] and records[-1]["terms"]["collision"] == -150.0
         assert records[-1]["x"] == pytest.approx(crash_x_m)
         assert not records[-2]["flags"]["terminated"]
@@ -359,12 +363,7 @@ def test_a_crash_scores_the_checkpoint_lookback_behind_it(backend):
     config = default_task_config(checkpoint_failure_focus=0.5, checkpoint_failure_lookback_m=2.0,
                                  checkpoint_failure_decay=0.9)
     context = trunk_world()
-    if backend == "jax":
-        jax_ctx = context_as(context, jnp)
-        step = jax.jit(lambda s, p, d, c, u: task_step(config, jax_ctx, s, p, d, c, u, xp=jnp))
-        records = scripted_flight(config, jax_ctx, jnp, step)
-    else:
-        records = scripted_flight(config, context, np, numpy_step(config, context))
+    records = scripted_flight_on(backend, config, context)
     assert records[-1]["flags"]["collision"] and records[-1]["x"] == pytest.approx(7.48)
     before = records[-2]["store"].failure_score[0, 0]
     scores = records[-1]["store"].failure_score[0, 0]
