@@ -3,7 +3,7 @@
   mjquad eval    --policy P --track T [--runs 30] [--seed S] [--out DIR]
   mjquad compare [--tracks T ...] [--methods M ...] [--runs 30] [--out DIR]
   mjquad generalize --policy P [P ...] [--forests 100] [--family MixedRandom|MixedTurns] [--tracks T ...]
-                    [--out DIR]
+                    [--by-feature] [--out DIR]
   mjquad render  --policy P --track T -o flight.mp4 [--plot traj.png]
   mjquad demo    [--out DIR]
   mjquad train   ...   (the trainer, mjquad_train.cli, through an entry point)
@@ -106,6 +106,9 @@ def run_generalize(args) -> int:
                                               write_generalization)
     from mjquad.evaluation.world_features import markdown_feature_rows
 
+    if args.by_feature and args.forests < 1:
+        raise ValueError(f"--by-feature splits the runs on the unseen variants: it needs "
+                         f"--forests >= 1, got --forests {args.forests}")
     pilots = list(args.policy) + [f"polynomial@{speed:g}" for speed in args.polynomial_speeds]
     tables = generalization_tables(pilots, args.forests, args.forest_runs, args.tracks,
                                    args.track_runs, seed=args.seed, nthread=args.threads,

@@ -122,3 +122,12 @@ def test_an_unknown_family_is_refused_with_the_families():
     with pytest.raises(ValueError, match=r"unknown procedural family 'Moon'; families: \[") as error:
         unseen_variants(load_pilot("polynomial"), 1, family="Moon")
     assert all(family in str(error.value) for family in FAMILIES)
+
+
+def test_generalize_by_feature_without_unseen_worlds_is_refused(capsys):
+    from mjquad.cli import main
+
+    assert main(["generalize", "--policy", "polynomial", "--forests", "0", "--tracks", "forest_0",
+                 "--by-feature"]) != 0
+    assert "--by-feature splits the runs on the unseen variants: it needs --forests >= 1, got " \
+        "--forests 0" in capsys.readouterr().err
