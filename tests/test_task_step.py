@@ -78,8 +78,7 @@ def fly_positions(config, context, positions, velocities=None, xp=np):
     step = functools.partial(task_step, config, context)
     if xp is jnp:
         state, store = jax.tree_util.tree_map(jnp.asarray, (state, store))
-        jax_context = context_as(context, jnp)
-        step = jax.jit(lambda *args: task_step(config, jax_context, *args, xp=jnp))
+        _, step = jax_task_step(config, context)
     results = []
     for k, position in enumerate(positions[1:]):
         physics = physics_at(0.0)._replace(position_m=np.array([position], dtype=float))
@@ -117,12 +116,17 @@ def numpy_step(config, context):
         config, context, state, physics, depths, store, u, xp=np)
 
 
+def jax_task_step(config, context):
+    """`context` in jax.numpy arrays, and the jitted jax.numpy task step on it (float32)."""
+    jax_context = context_as(context, jnp)
+    return jax_context, jax.jit(lambda *args: task_step(config, jax_context, *args, xp=jnp))
+
+
 def scripted_flight_on(backend: str, config, context):
     """scripted_flight with the NumPy step, or with the jitted jax.numpy one (float32)."""
     if backend == "jax":
-        jax_ctx = context_as(context, jnp)
-        step = jax.jit(lambda s, p, d, c, u: task_step(config, jax_ctx, s, p, d, c, u, xp=jnp))
-        return scripted_flight(config, jax_ctx, jnp, step)
+        jax_context, step = jax_task_step(config, context)
+        return scripted_flight(config, jax_context, jnp, step)
     return scripted_flight(config, context, np, numpy_step(config, context))
 
 
@@ -339,12 +343,13 @@ REWARD_ATOL_FLOAT32 = 1e-3
 
 @pytest.mark.parametrize("direction_weight_m", [0.0, 0.5])
 def test_numpy_and_jax_steps_agree_in_float32(direction_weight_m):
+    # On this straight flight the velocity runs along the path, so with the weight the direction
+    # term is computed and adds nothing: this case holds the two steps' weighted code alike over
+    # a whole flight; the doorway test above checks the ranking itself, on both.
     config = default_task_config(path_direction_weight_m=direction_weight_m)
     context = trunk_world()
-    reference = scripted_flight(config, context, np, numpy_step(config, context))
-    jax_ctx = context_as(context, jnp)
-    jitted = jax.jit(lambda s, p, d, c, u: task_step(config, jax_ctx, s, p, d, c, u, xp=jnp))
-    candidate = scripted_flight(config, jax_ctx, jnp, jitted)
+    reference = scripted_flight_on("numpy", config, context)
+    candidate = scripted_flight_on("jax", config, context)
     assert len(candidate) == len(reference)
     for ours, theirs in zip(candidate, reference):
         np.testing.assert_allclose(ours["observation"], theirs["observation"], rtol=1e-5, atol=1e-5)

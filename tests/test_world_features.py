@@ -131,3 +131,12 @@ def test_generalize_by_feature_without_unseen_worlds_is_refused(capsys):
                  "--by-feature"]) != 0
     assert "--by-feature splits the runs on the unseen variants: it needs --forests >= 1, got " \
         "--forests 0" in capsys.readouterr().err
+
+
+def test_variants_given_to_the_evaluation_must_match_its_count():
+    from mjquad.evaluation.generalize import evaluate_unseen_forests, unseen_variants
+    from mjquad.evaluation.pilots import load_pilot
+
+    pilot = load_pilot("polynomial")
+    with pytest.raises(ValueError, match="2 variants given for num_forests = 3"):
+        evaluate_unseen_forests(pilot, 3, variants=unseen_variants(pilot, 2))

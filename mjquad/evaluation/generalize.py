@@ -6,11 +6,11 @@ them) and flies `runs` episodes on each from its start, all forests at once in o
 environment whose environment i is pinned to its variant. Every run counts once; the summary's
 `waypoint_count` is the mean count over the forests (they have 2 to 6 waypoints each).
 
-`generalization_table` puts several pilots side by side: one row per pilot (e.g. one policy
+`generalization_tables` puts several pilots side by side: one row per pilot (e.g. one policy
 snapshot per speed-curriculum stage) with success rate, mean speed and the share of waypoints
 passed, on the unseen forests and on any named tracks (the forest set's eval tracks, other
-scenes as unknown environments); `generalization_tables` also splits the unseen runs by what
-the worlds are like (mjquad.evaluation.world_features).
+scenes as unknown environments), and on request splits the unseen runs by what the worlds are
+like (mjquad.evaluation.world_features).
 """
 
 from __future__ import annotations
@@ -48,8 +48,11 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
                             config: TaskConfig | None = None,
                             distribution: ForestDistribution = ForestDistribution(),
                             nthread: int = 0, processes: int | None = None,
-                            family: str = "ForestRandom") -> Evaluation:
+                            family: str = "ForestRandom", variants=None) -> Evaluation:
     """`runs` episodes on each of the forests of seeds first_seed .. + num_forests - 1.
+
+    variants: those forests when the caller has drawn them already (unseen_variants of the
+    same arguments); None: drawn here.
 
     family: "ForestRandom" (the forests of `distribution`), "MixedRandom" (the mixed worlds
     of mjquad.scene.random_mixed) or "MixedTurns" (its TURNING distribution); `distribution` is
@@ -68,7 +71,11 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
     pilot = load_pilot(pilot) if isinstance(pilot, str) else pilot
     task_config = evaluation_config(pilot, config)
     platform = pilot_platform(pilot)
-    variants = unseen_variants(pilot, num_forests, first_seed, distribution, processes, family)
+    if variants is None:
+        variants = unseen_variants(pilot, num_forests, first_seed, distribution, processes,
+                                   family)
+    elif len(variants) != num_forests:
+        raise ValueError(f"{len(variants)} variants given for num_forests = {num_forests}")
     if family in mixed_random.FAMILY_DISTRIBUTIONS:
         def build(chosen):
             return mixed_random.variants_world(chosen, task_config, platform,
@@ -185,12 +192,11 @@ def generalization_tables(pilots, num_forests: int = 100, forest_runs: int = 1, 
         pilot = load_pilot(spec) if isinstance(spec, str) else spec
         limit = trained_speed_limit(pilot)
         if num_forests > 0:
+            variants = unseen_variants(pilot, num_forests, processes=processes, family=family)
             unseen = evaluate_unseen_forests(pilot, num_forests, forest_runs, seed=seed,
-                                             nthread=nthread, processes=processes, family=family)
+                                             nthread=nthread, family=family, variants=variants)
             rows.append(_row(pilot.name, limit, unseen.summary.track, unseen.runs))
             if by_feature:
-                variants = unseen_variants(pilot, num_forests, processes=processes,
-                                           family=family)
                 feature_rows += success_by_feature(pilot.name, unseen.runs,
                                                    [world_features(v) for v in variants],
                                                    forest_runs)
@@ -198,15 +204,6 @@ def generalization_tables(pilots, num_forests: int = 100, forest_runs: int = 1, 
             flown = evaluate(pilot, track, runs=track_runs, seed=seed, nthread=nthread)
             rows.append(_row(pilot.name, limit, str(track), flown.runs))
     return GeneralizationTables(rows, feature_rows)
-
-
-def generalization_table(pilots, num_forests: int = 100, forest_runs: int = 1, tracks=(),
-                         track_runs: int = 10, seed: int = 0, nthread: int = 0,
-                         processes: int | None = None,
-                         family: str = "ForestRandom") -> list[GeneralizationRow]:
-    """The rows of generalization_tables (the same arguments), without the feature split."""
-    return generalization_tables(pilots, num_forests, forest_runs, tracks, track_runs, seed,
-                                 nthread, processes, family).rows
 
 
 def _fmt(value, pattern: str) -> str:

@@ -179,7 +179,7 @@ def robustness_figure(rows, output_path) -> Path:
 
 def success_against_speed_figure(rows, output_path) -> Path:
     """Success rate against mean speed (over all runs), one panel per evaluation set of `rows`
-    (mjquad.evaluation.generalize.generalization_table): a marker per policy, labelled with
+    (the rows of mjquad.evaluation.generalize.generalization_tables): a marker per policy, labelled with
     its name, and the time-scaled polynomial baseline (pilots polynomial@V) as one line."""
     sets = list(dict.fromkeys(row.evaluation_set for row in rows))
     figure, panels = plt.subplots(1, len(sets), figsize=(5.5 * len(sets), 4.2), squeeze=False)

@@ -20,7 +20,7 @@ import numpy as np
 
 from mjquad.evaluation.metrics import RunResult
 from mjquad.scene.random_mixed import MixedVariant
-from mjquad.track.geometry import turn_angles_rad
+from mjquad.track.geometry import path_arrays, path_length, turn_angles_rad
 
 
 @dataclass(frozen=True)
@@ -42,13 +42,12 @@ def world_features(variant) -> dict:
     track = variant.track
     points = np.vstack([track.start_position[None], track.waypoint_positions])
     turns_deg = np.degrees(turn_angles_rad(points)) if len(points) > 2 else np.zeros(1)
-    path = np.asarray(track.guiding_path, dtype=float)
     features = {
         "trunk density [1/m²]": float(variant.density_per_m2),
         "waypoints": float(len(track.waypoint_positions)),
         "sharpest turn [deg]": float(turns_deg.max()),
         "height span [m]": float(np.ptp(points[:, 2])),
-        "guiding path length [m]": float(np.linalg.norm(np.diff(path, axis=0), axis=-1).sum()),
+        "guiding path length [m]": float(path_length(path_arrays(track.guiding_path))),
         "start heading [deg]": math.degrees(track.start_yaw_rad) % 360.0,
     }
     if isinstance(variant, MixedVariant):
