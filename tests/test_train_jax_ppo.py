@@ -162,3 +162,32 @@ def test_track_start_success_counts_only_the_episodes_that_started_at_the_track_
     assert scalars["track_start/success"] == 0.5  # env 2's first episode of envs 2 and 3
     # An env without the flag (the point-reach toy) logs no track_start/ scalars.
     assert "track_start/count" not in JaxPPO._empty_log_sums({"success": 0.0}, {})
+
+
+def test_value_warmup_keeps_the_policy_for_its_updates_and_then_lets_it_learn():
+    import pytest
+
+    small = dict(num_envs=16, num_steps=8, num_minibatches=2, update_epochs=2, updates_per_chunk=1,
+                 policy_hidden=(8,), value_hidden=(8,))
+
+    def parameters(updates, warmup):
+        train = make_train(PPOConfig(total_timesteps=16 * 8 * updates, value_warmup_updates=warmup, **small),
+                           PointReachJax())
+        state = train.init(jax.random.PRNGKey(3))
+        start = train.shard0(state)["params"]
+        end = train.shard0(train(None, None, state))["params"]
+        flat = lambda tree: np.concatenate([np.ravel(leaf) for leaf in jax.tree.leaves(tree)])
+        return (flat(start["policy"]), flat(end["policy"])), (flat(start["value"]), flat(end["value"]))
+
+    # Two warm-up updates: the policy is bit for bit the initial one, the value network learned.
+    (policy_start, policy_end), (value_start, value_end) = parameters(2, warmup=2)
+    np.testing.assert_array_equal(policy_end, policy_start)
+    assert np.abs(value_end - value_start).max() > 1e-4
+    # The third update is past the warm-up: the policy moves.
+    (policy_start, policy_end), _ = parameters(3, warmup=2)
+    assert np.abs(policy_end - policy_start).max() > 1e-4
+    # Without a warm-up the first update already moves it.
+    (policy_start, policy_end), _ = parameters(1, warmup=0)
+    assert np.abs(policy_end - policy_start).max() > 1e-4
+    with pytest.raises(ValueError, match="PPOConfig field 'value_warmup_updates' = -1 must be at least 0"):
+        PPOConfig(value_warmup_updates=-1)

@@ -118,6 +118,11 @@ class PPOConfig:
     speed_gate_fallback: float = 0.0
     """with the gate: a stage whose full window succeeded less than this steps down one stage,
     which stays the run's top stage; 0: off"""
+    value_warmup_updates: int = 0
+    """updates at the start of a run in which only the value network learns: the policy's
+    parameters are kept as they were (its gradients still feed the optimizer's moments). For
+    --init-policy fine-tuning, whose value network starts fresh: a trained policy is not
+    updated against the advantages of an untrained value function (0: off)"""
     seed: int = 0
     """random seed"""
 
@@ -143,6 +148,7 @@ class PPOConfig:
              "must be in [0, 1)"),
             ("speed_gate_success", 0.0 <= self.speed_gate_success <= 1.0, "must be in [0, 1] (0: off)"),
             ("speed_gate_window", self.speed_gate_window >= 1, "must be at least 1"),
+            ("value_warmup_updates", self.value_warmup_updates >= 0, "must be at least 0 (0: off)"),
             ("speed_gate_fallback", not self.speed_gate_fallback or 0.0 < self.speed_gate_fallback < self.speed_gate_success,
              f"must be in (0, speed_gate_success = {self.speed_gate_success!r}) (0: off)"),
         )
@@ -511,6 +517,10 @@ class JaxPPO:
         samples = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), (transitions, advantages, returns))
         rng, shuffle_key = jax.random.split(state.rng)
         (params, opt_state), diagnostics = self._sgd_epochs(state.params, state.opt_state, samples, shuffle_key)
+        if cfg.value_warmup_updates > 0:
+            warming = state.update_step < cfg.value_warmup_updates
+            kept = jax.tree.map(lambda old, new: jnp.where(warming, old, new), state.params["policy"], params["policy"])
+            params = {**params, "policy": kept}
         log = {name: jax.lax.pmean(value.mean(), AXIS) for name, value in diagnostics.items()}
         log.update({name: jax.lax.psum(value, AXIS) for name, value in log_sums.items()})
         log["learning_rate"] = self.learning_rate(state.update_step * cfg.update_epochs * cfg.num_minibatches)
