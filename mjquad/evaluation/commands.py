@@ -70,7 +70,7 @@ def run_speed(args) -> int:
         stage_rows = study.stage_speeds(args.progress, schedule, args.final_steps, args.speed_column)
         sections.append(f"Mean training speed per speed-limit stage ({args.progress}):\n"
                         + study.markdown(stage_rows, ["v_max_mps", "from", "rows", "mean_speed_mps"]))
-    lost_rows = []
+    lost_rows, view_rows = [], []
     if args.track is not None and args.policy:
         from mjquad.evaluation import evaluate
         from mjquad.world.tracks import load_track
@@ -82,12 +82,17 @@ def run_speed(args) -> int:
                         f"success {evaluation.summary.success_rate:.0%}):\n"
                         + study.markdown(lost_rows, ["place", "time_share", "mean_speed_mps",
                                                      "time_lost_s_per_run", "v_ref_mps"]))
+        view_rows = _camera_view_rows(args.policy[0], evaluation.log)
+        sections.append(f"Where the depth camera of {args.policy[0]} looks on {args.track} "
+                        "(optical axis above the horizon, deg; image below the horizon: the "
+                        "share in which even the image's top edge is below it):\n"
+                        + study.markdown(view_rows, list(view_rows[0])))
     print("\n\n".join(sections))
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         for name, rows in (("reward_per_second", term_rows), ("stretch_returns", return_rows),
                            ("policy_noise", noise_rows), ("stage_speeds", stage_rows),
-                           ("time_lost", lost_rows)):
+                           ("time_lost", lost_rows), ("camera_view", view_rows)):
             if rows:
                 study.write_rows(args.out / f"{name}.csv", rows)
         from mjquad.evaluation.plots import speed_terms_figure
@@ -95,6 +100,16 @@ def run_speed(args) -> int:
         speed_terms_figure(term_rows, args.out / "speed_terms.png")
         print(f"wrote {args.out}")
     return 0
+
+
+def _camera_view_rows(policy_path, log) -> list[dict]:
+    """camera_view_by_speed of a flight log of the policy file, with its own camera's tilt and
+    field of view."""
+    from mjquad.evaluation.camera_view import camera_view_by_speed
+    from mjquad.evaluation.pilots import evaluation_config, load_pilot
+
+    config = evaluation_config(load_pilot(str(policy_path)))
+    return camera_view_by_speed(log, config.depth_pitch_deg, config.depth_fov_deg)
 
 
 def _add_robustness(subparsers) -> None:
