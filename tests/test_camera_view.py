@@ -57,3 +57,20 @@ def test_camera_view_splits_the_valid_samples_by_speed_band():
     tilted = {row["speed_mps"]: row for row in camera_view_by_speed(log, pitch_deg=30.0, fov_deg=90.0)}
     assert tilted["8-10"]["axis_elevation_deg"] == pytest.approx(-15.0)
     assert tilted["8-10"]["image_below_horizon"] == 0.0
+
+
+def test_speed_command_writes_the_camera_view_of_the_policy_it_flies(tmp_path, capsys):
+    import csv
+
+    from mjquad.cli import main
+
+    assert main(["speed", "--policy", "policies/forest_2.npz", "--track", "forest_2", "--runs", "2",
+                 "--out", str(tmp_path)]) == 0
+    assert "Where the depth camera of policies/forest_2.npz looks on forest_2" in capsys.readouterr().out
+    with open(tmp_path / "camera_view.csv") as file:
+        rows = list(csv.DictReader(file))
+    assert list(rows[0]) == ["speed_mps", "time_share", "axis_elevation_deg", "p10_deg", "p90_deg",
+                             "image_below_horizon"]
+    assert sum(float(row["time_share"]) for row in rows) == pytest.approx(1.0)
+    # The shipped policy's camera looks along body x, and its body pitches nose-down to fly.
+    assert all(float(row["axis_elevation_deg"]) < 0.0 for row in rows)
