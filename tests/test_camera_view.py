@@ -7,6 +7,9 @@ import pytest
 
 from mjquad.evaluation.camera_view import camera_axis_elevation_deg, camera_view_by_speed
 from mjquad.evaluation.rollout import FlightLog
+from mjquad.quad.model import DepthCameraConfig
+
+LEVEL, TILTED = DepthCameraConfig(pitch_deg=0.0), DepthCameraConfig(pitch_deg=30.0)
 
 
 def pitched_down(angle_deg, yaw_deg=0.0):
@@ -23,14 +26,14 @@ def pitched_down(angle_deg, yaw_deg=0.0):
 
 def test_axis_elevation_is_the_camera_tilt_minus_the_nose_down_pitch_at_any_yaw():
     level = np.array([1.0, 0, 0, 0])
-    assert camera_axis_elevation_deg(level, 0.0) == pytest.approx(0.0, abs=1e-9)
-    assert camera_axis_elevation_deg(level, 30.0) == pytest.approx(30.0)
-    assert camera_axis_elevation_deg(pitched_down(40.0), 0.0) == pytest.approx(-40.0)
-    assert camera_axis_elevation_deg(pitched_down(40.0, yaw_deg=135.0), 30.0) == pytest.approx(-10.0)
+    assert camera_axis_elevation_deg(level, LEVEL) == pytest.approx(0.0, abs=1e-9)
+    assert camera_axis_elevation_deg(level, TILTED) == pytest.approx(30.0)
+    assert camera_axis_elevation_deg(pitched_down(40.0), LEVEL) == pytest.approx(-40.0)
+    assert camera_axis_elevation_deg(pitched_down(40.0, yaw_deg=135.0), TILTED) == pytest.approx(-10.0)
     # A roll of 90 deg about body x leaves a level body x level, whatever the camera's tilt:
     # the tilted axis then points sideways.
     rolled = np.array([math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0])
-    assert camera_axis_elevation_deg(rolled, 30.0) == pytest.approx(0.0, abs=1e-9)
+    assert camera_axis_elevation_deg(rolled, TILTED) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_camera_view_splits_the_valid_samples_by_speed_band():
@@ -45,16 +48,18 @@ def test_camera_view_splits_the_valid_samples_by_speed_band():
         body_rates_radps=np.zeros((1, 5, 3)), thrust_n=np.zeros((1, 5)), sdf_m=np.ones((1, 5)),
         waypoints_passed=np.zeros((1, 5), int), actions=np.zeros((1, 4, 4)), reward=np.zeros((1, 4)),
         reward_terms={}, end_step=np.array([3]), outcome=np.array(["collision"]))
-    rows = {row["speed_mps"]: row for row in camera_view_by_speed(log, pitch_deg=0.0, fov_deg=90.0)}
+    rows = {row["speed_mps"]: row for row in camera_view_by_speed(log, LEVEL)}
     assert list(rows) == ["0-4", "8-10"]  # the 20 m/s sample is after the end
     assert rows["0-4"]["time_share"] == pytest.approx(1 / 3)
     assert rows["0-4"]["axis_elevation_deg"] == pytest.approx(-10.0)
     assert rows["0-4"]["image_below_horizon"] == 0.0
     assert rows["8-10"]["axis_elevation_deg"] == pytest.approx(-45.0)
-    # -50 deg: the top of a 90 deg image is 5 deg below the horizon; -40 deg: 5 deg above.
+    # The highest rays of the 90 deg grid (top row, middle columns: (+-1/12, 11/12, -1) in the
+    # camera frame) are 42.4 deg above the axis: at -50 deg they point 7.6 deg below the
+    # horizon, at -40 deg 2.4 deg above.
     assert rows["8-10"]["image_below_horizon"] == 0.5
     assert rows["8-10"]["p10_deg"] == pytest.approx(-49.0)
-    tilted = {row["speed_mps"]: row for row in camera_view_by_speed(log, pitch_deg=30.0, fov_deg=90.0)}
+    tilted = {row["speed_mps"]: row for row in camera_view_by_speed(log, TILTED)}
     assert tilted["8-10"]["axis_elevation_deg"] == pytest.approx(-15.0)
     assert tilted["8-10"]["image_below_horizon"] == 0.0
 

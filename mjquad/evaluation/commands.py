@@ -73,19 +73,21 @@ def run_speed(args) -> int:
     lost_rows, view_rows = [], []
     if args.track is not None and args.policy:
         from mjquad.evaluation import evaluate
+        from mjquad.evaluation.pilots import load_pilot
         from mjquad.world.tracks import load_track
 
-        evaluation = evaluate(args.policy[0], args.track, runs=args.runs)
+        pilot = load_pilot(str(args.policy[0]))
+        evaluation = evaluate(pilot, args.track, runs=args.runs)
         waypoints = load_track(args.track).waypoint_positions
         lost_rows = study.where_time_is_lost(evaluation.log, waypoints)
         sections.append(f"Where {args.policy[0]} loses time on {args.track} ({args.runs} runs, "
                         f"success {evaluation.summary.success_rate:.0%}):\n"
                         + study.markdown(lost_rows, ["place", "time_share", "mean_speed_mps",
                                                      "time_lost_s_per_run", "v_ref_mps"]))
-        view_rows = _camera_view_rows(args.policy[0], evaluation.log)
+        view_rows = _camera_view_rows(pilot, evaluation.log)
         sections.append(f"Where the depth camera of {args.policy[0]} looks on {args.track} "
                         "(optical axis above the horizon, deg; image below the horizon: the "
-                        "share in which even the image's top edge is below it):\n"
+                        "share in which every depth ray points below it):\n"
                         + study.markdown(view_rows, list(view_rows[0])))
     print("\n\n".join(sections))
     if args.out is not None:
@@ -102,14 +104,13 @@ def run_speed(args) -> int:
     return 0
 
 
-def _camera_view_rows(policy_path, log) -> list[dict]:
-    """camera_view_by_speed of a flight log of the policy file, with its own camera's tilt and
-    field of view."""
+def _camera_view_rows(pilot, log) -> list[dict]:
+    """camera_view_by_speed of the pilot's flight log, with the camera of its own task."""
     from mjquad.evaluation.camera_view import camera_view_by_speed
-    from mjquad.evaluation.pilots import evaluation_config, load_pilot
+    from mjquad.evaluation.pilots import evaluation_config
+    from mjquad.world.task_world import depth_camera
 
-    config = evaluation_config(load_pilot(str(policy_path)))
-    return camera_view_by_speed(log, config.depth_pitch_deg, config.depth_fov_deg)
+    return camera_view_by_speed(log, depth_camera(evaluation_config(pilot)))
 
 
 def _add_robustness(subparsers) -> None:

@@ -5,8 +5,9 @@
 world of mjquad.scene.random_mixed) by numbers read off the variant itself, never off its
 description text: its drawn trunk density and obstacle counts, its track's waypoints, sharpest
 turn, height span, guiding-path length and start heading, for the mixed worlds whether it has
-gates and a ceiling, and for the forests their drawn minimum gap between trunks. `success_by_feature` splits the runs flown on those worlds by each
-feature: a yes/no feature into its two groups, a numeric one into terciles of the worlds' values
+gates and a ceiling, and for the forests their drawn minimum gap between trunks.
+`success_by_feature` splits the runs flown on those worlds by each feature: a yes/no feature
+into its two groups, a numeric one into terciles of the worlds' values
 (the worlds at or below the first tercile, up to the second, above it; worlds of equal value stay
 in one group, so a group may be empty and is then left out).
 """

@@ -69,6 +69,12 @@ def load_task_world(track_names: Sequence[str], config: TaskConfig | None = None
     return build_task_world(load_scene(scenes[0]), tracks, config, platform)
 
 
+def depth_camera(config: TaskConfig) -> DepthCameraConfig:
+    """The depth camera of a task: its field of view, tilt and range."""
+    return DepthCameraConfig(fovy_deg=config.depth_fov_deg, pitch_deg=config.depth_pitch_deg,
+                             max_range_m=config.depth_max_range_m)
+
+
 def build_task_world(scene: Scene, tracks: Sequence, config: TaskConfig | None = None,
                      platform: Platform | None = None, trunks=None) -> TaskWorld:
     """A world from a loaded scene and parsed tracks (mjquad.track.Track) of it.
@@ -84,8 +90,7 @@ def build_task_world(scene: Scene, tracks: Sequence, config: TaskConfig | None =
             "checkpoint store that records states, and procedural worlds (a new variant every "
             "episode) keep a fixed one; set it to 0 for this env")
     bank = build_track_bank(tracks, config.checkpoint_spacing_m)
-    camera = DepthCameraConfig(fovy_deg=config.depth_fov_deg, pitch_deg=config.depth_pitch_deg,
-                               max_range_m=config.depth_max_range_m)
+    camera = depth_camera(config)
     context = TaskContext(
         bank=bank,
         sdf_values=scene.sdf.values,
