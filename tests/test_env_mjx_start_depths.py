@@ -5,12 +5,13 @@ store is."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import mjquad  # noqa: F401
 from mjquad.backends.mjx import make_env
 from mjquad.backends.mjx_start_depths import (
-    RAY_BLOCK,
     expand_pooled,
+    ray_blocks,
     record_checkpoint_depths,
 )
 from mjquad.task.checkpoints import (
@@ -19,7 +20,7 @@ from mjquad.task.checkpoints import (
     record_checkpoints,
     sample_episode_starts,
 )
-from mjquad.task.observation import pool_depths
+from mjquad.task.observation import observation_block_rays, pool_depths
 from mjquad.task.tracks import bank_as, build_track_bank
 from mjquad.world.tracks import load_track
 
@@ -27,25 +28,43 @@ TRACK = "obstacle_course_2"
 ENV_ID = "MjQuad-ObstacleCourse-v0"
 
 
-def test_ray_blocks_follow_the_row_major_3x3_pooling():
-    assert RAY_BLOCK[:12].tolist() == [0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3]
-    assert RAY_BLOCK[36] == 4 and RAY_BLOCK[143] == 15
-    assert np.bincount(RAY_BLOCK).tolist() == [9] * 16
-    pooled = jnp.arange(16, dtype=jnp.float32) * 0.5 + 0.25
+@pytest.mark.parametrize("observation, first_row, second_block_row_ray, counts", [
+    # 3 x 3 rays a block: ray row 3 starts block row 1 (block 4 at ray 36).
+    ("depth", [0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3], 36, [9] * 16),
+    # 2 x 2 rays a block (depth_heading_fine): ray row 2 starts block row 1 (block 6 at ray 24).
+    ("depth_heading_fine", [0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5], 24, [4] * 36),
+])
+def test_ray_blocks_follow_the_row_major_pooling(observation, first_row, second_block_row_ray, counts):
+    num_blocks = len(counts)
+    side = int(np.sqrt(num_blocks))
+    blocks = ray_blocks(num_blocks)
+    assert blocks[:12].tolist() == first_row
+    assert blocks[second_block_row_ray] == side and blocks[143] == num_blocks - 1
+    assert np.bincount(blocks).tolist() == counts
+    pooled = jnp.arange(num_blocks, dtype=jnp.float32) * 0.25 + 0.125
     directions = np.tile([1.0, 0.0, 0.0], (144, 1))
-    again, _ = pool_depths(expand_pooled(pooled), directions, 10.0, jnp)
+    again, _ = pool_depths(expand_pooled(pooled), directions, 10.0, jnp,
+                           observation_block_rays(observation))
     np.testing.assert_array_equal(again, pooled)
 
 
-def test_checkpoint_starts_read_the_depth_a_cast_gives():
-    env = make_env(ENV_ID, track=TRACK, checkpoint_reset_probability=1.0)
+def test_a_pooled_image_of_no_square_grid_is_refused():
+    with pytest.raises(ValueError, match="20 pooled values are no square grid"):
+        ray_blocks(20)
+
+
+@pytest.mark.parametrize("observation, blocks", [("depth", 16), ("depth_heading_fine", 36)])
+def test_checkpoint_starts_read_the_depth_a_cast_gives(observation, blocks):
+    env = make_env(ENV_ID, track=TRACK, checkpoint_reset_probability=1.0, observation=observation)
     states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 6))
     assert np.asarray(states.info["from_checkpoint"]).all()
+    assert states.checkpoint_depths_m.shape[-1] == blocks
     qpos = np.asarray(states.physics.qpos)[:, env.physics_index.qpos_slice]
     cast = jax.jit(jax.vmap(env.cast_depths))(jnp.asarray(qpos[:, 0:3]),
                                               jnp.asarray(qpos[:, 3:7]))
-    expected = np.asarray(env.pooled_depths(cast))  # (6, 16)
-    np.testing.assert_allclose(np.asarray(states.obs)[:, 18:34], expected, atol=1e-5)
+    expected = np.asarray(env.pooled_depths(cast))  # (6, blocks)
+    assert expected.shape == (6, blocks)
+    np.testing.assert_allclose(np.asarray(states.obs)[:, 18:18 + blocks], expected, atol=1e-5)
     assert len({tuple(np.round(q, 3)) for q in qpos[:, 0:3]}) > 1  # several checkpoints drawn
 
 

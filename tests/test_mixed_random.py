@@ -296,9 +296,9 @@ def test_random_world_and_ids():
 PARITY_SEEDS = (9, 5)
 
 
-@pytest.fixture(scope="module")
-def parity_flight():
-    config = dataclasses.replace(default_task_config(), observation="depth_heading",
+@pytest.fixture(scope="module", params=["depth_heading", "depth_heading_fine"])
+def parity_flight(request):
+    config = dataclasses.replace(default_task_config(), observation=request.param,
                                  eval_mode=True, randomize_drag=False,
                                  checkpoint_reset_probability=0.0)
     world = variants_world(sample_mixed_variants(PARITY_SEEDS), config)
@@ -316,7 +316,10 @@ def test_cpu_and_mjx_agree_on_a_scripted_flight(parity_flight):
     assert_observations_agree(replay["obs"], flight["obs"])
     assert_steps_agree(flight["infos"], flight["terminated"], replay)
     assert replay["metrics"]["depth_geoms_culled"].max() == 0
-    assert flight["obs"][:, 18:34].min() < 5.0  # obstacles seen on the way
+    depths = flight["obs"][:, 18:]
+    assert depths.shape[1] == {"depth_heading": 16, "depth_heading_fine": 36}[
+        world.config.observation.value]
+    assert depths.min() < 5.0  # obstacles seen on the way
 
 
 def test_generalize_flies_a_pilot_on_held_out_mixed_variants():

@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 
 from mjquad.task.observation import (
+    block_ray_indices,
     build_observation,
+    observation_block_rays,
     observation_size,
     pool_depths,
     rotation_matrix_from_quaternion,
@@ -32,6 +34,27 @@ def test_pooling_takes_each_3x3_block_minimum_row_major():
             block = 4 * block_row + block_col
             assert pooled[block] == pytest.approx(depths[12 * r + c])
             np.testing.assert_allclose(directions[block], grid_directions()[12 * r + c])
+
+
+def test_fine_pooling_takes_each_2x2_block_minimum_row_major():
+    rows, cols = np.meshgrid(np.arange(12), np.arange(12), indexing="ij")
+    # Distinct distances, smallest in each 2 x 2 block at its top-left ray this time.
+    depths = (1.0 + rows * 12 + cols).reshape(144) * 0.05  # 0.05 .. 7.2 m
+    blocks = observation_block_rays("depth_heading_fine")
+    assert blocks.shape == (36, 4)
+    assert blocks[7].tolist() == [26, 27, 38, 39]  # block row 1, column 1: ray rows 2-3, cols 2-3
+    pooled, directions = pool_depths(depths, grid_directions(), 10.0, np, blocks)
+    assert pooled.shape == (36,) and directions.shape == (36, 3)
+    for block_row in range(6):
+        for block_col in range(6):
+            ray = 12 * (2 * block_row) + 2 * block_col
+            assert pooled[6 * block_row + block_col] == pytest.approx(depths[ray])
+            np.testing.assert_allclose(directions[6 * block_row + block_col],
+                                       grid_directions()[ray])
+    # The thesis's variants keep the 4 x 4 blocks of 3 x 3 rays.
+    np.testing.assert_array_equal(observation_block_rays("depth_heading"), block_ray_indices(3))
+    with pytest.raises(ValueError, match="5 rays a side does not divide"):
+        block_ray_indices(5)
 
 
 def test_misses_read_max_range_and_far_hits_are_clipped():
@@ -110,6 +133,11 @@ def test_depth_heading_layout_is_depth_in_the_heading_frame():
     np.testing.assert_allclose(obs[0, 12:15], [0.0, 1.0, 0.5], atol=1e-12)
     np.testing.assert_allclose(obs[0, 15:18], [0.0, 0.0, -1.0], atol=1e-12)
     np.testing.assert_allclose(obs[0, 18:34], np.arange(16.0))
+    fine = build_observation("depth_heading_fine", position, rotation[None], velocity, waypoint,
+                             visible, np.arange(36.0)[None, :])
+    assert fine.shape == (1, 54) == (1, observation_size("depth_heading_fine"))
+    np.testing.assert_allclose(fine[0, :18], obs[0, :18])
+    np.testing.assert_allclose(fine[0, 18:54], np.arange(36.0))
 
 
 @pytest.mark.parametrize("xp_name", ["numpy", "jax"])

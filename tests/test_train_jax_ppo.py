@@ -1,5 +1,6 @@
 """JAX PPO: learns the point-reach task on a tiny budget; data-parallel shards give the same numbers."""
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -191,3 +192,20 @@ def test_value_warmup_keeps_the_policy_for_its_updates_and_then_lets_it_learn():
     assert np.abs(policy_end - policy_start).max() > 1e-4
     with pytest.raises(ValueError, match="PPOConfig field 'value_warmup_updates' = -1 must be at least 0"):
         PPOConfig(value_warmup_updates=-1)
+
+
+def test_value_warmup_learning_rate_holds_for_the_warmup_steps_only():
+    import pytest
+
+    config = PPOConfig(num_envs=16, num_steps=8, num_minibatches=2, update_epochs=2, total_timesteps=16 * 8 * 10,
+                       learning_rate_start=1e-4, learning_rate_end=0.0, value_warmup_updates=3,
+                       value_warmup_learning_rate=5e-4, policy_hidden=(8,), value_hidden=(8,))
+    rate = make_train(config, PointReachJax()).learning_rate
+    # 4 gradient steps per update: steps 0-11 are the warm-up's, then the linear schedule
+    # from 1e-4 at step 0 to 0 at step 40 goes on where it was: 1e-4 * (1 - 12 / 40) at step 12.
+    assert float(rate(0)) == pytest.approx(5e-4) and float(rate(11)) == pytest.approx(5e-4)
+    assert float(rate(12)) == pytest.approx(7e-5) and float(rate(20)) == pytest.approx(5e-5)
+    plain = make_train(dataclasses.replace(config, value_warmup_learning_rate=0.0), PointReachJax()).learning_rate
+    assert float(plain(0)) == pytest.approx(1e-4) and float(plain(12)) == pytest.approx(7e-5)
+    with pytest.raises(ValueError, match="'value_warmup_learning_rate' = -0.001 must be a finite number"):
+        PPOConfig(value_warmup_learning_rate=-1e-3)

@@ -123,6 +123,10 @@ class PPOConfig:
     parameters are kept as they were (its gradients still feed the optimizer's moments). For
     --init-policy fine-tuning, whose value network starts fresh: a trained policy is not
     updated against the advantages of an untrained value function (0: off)"""
+    value_warmup_learning_rate: float = 0.0
+    """Adam's learning rate in the warm-up updates, which train the value network alone (0: the
+    schedule's). A fine-tune's small learning rate fits a fresh value network slowly; the
+    schedule after the warm-up is unchanged"""
     seed: int = 0
     """random seed"""
 
@@ -149,6 +153,9 @@ class PPOConfig:
             ("speed_gate_success", 0.0 <= self.speed_gate_success <= 1.0, "must be in [0, 1] (0: off)"),
             ("speed_gate_window", self.speed_gate_window >= 1, "must be at least 1"),
             ("value_warmup_updates", self.value_warmup_updates >= 0, "must be at least 0 (0: off)"),
+            ("value_warmup_learning_rate",
+             math.isfinite(self.value_warmup_learning_rate) and self.value_warmup_learning_rate >= 0.0,
+             "must be a finite number of at least 0 (0: the schedule's)"),
             ("speed_gate_fallback", not self.speed_gate_fallback or 0.0 < self.speed_gate_fallback < self.speed_gate_success,
              f"must be in (0, speed_gate_success = {self.speed_gate_success!r}) (0: off)"),
         )
@@ -239,6 +246,11 @@ class JaxPPO:
         self.minibatch_size = self.envs_per_shard * config.num_steps // config.num_minibatches
         gradient_steps = max(config.num_updates, 1) * config.update_epochs * config.num_minibatches
         self.learning_rate = optax.linear_schedule(config.learning_rate_start, config.learning_rate_end, gradient_steps)
+        if config.value_warmup_updates > 0 and config.value_warmup_learning_rate > 0.0:
+            schedule = self.learning_rate
+            warmup_steps = config.value_warmup_updates * config.update_epochs * config.num_minibatches
+            self.learning_rate = lambda step: jnp.where(step < warmup_steps, config.value_warmup_learning_rate,
+                                                        schedule(step))
         self.optimizer = optax.chain(
             optax.clip_by_global_norm(config.max_grad_norm),
             optax.adam(self.learning_rate, eps=1e-5),

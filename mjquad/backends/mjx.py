@@ -95,6 +95,7 @@ from mjquad.task.curriculum import speed_limit_mps
 from mjquad.task.mixed_obstacles import ObstacleSet
 from mjquad.task.observation import (
     NUM_RAYS,
+    observation_block_rays,
     observation_size,
     pool_depths,
     rotation_matrix_from_quaternion,
@@ -136,7 +137,7 @@ class MjxState(NamedTuple):
     drag_coefficients: jax.Array  # (3,) N s/m of this episode
     task: TaskState  # fields (1, ...)
     checkpoints: CheckpointStore | None  # fields (1, T, C, ...); None: fixed (see MjxQuadEnv)
-    checkpoint_depths_m: jax.Array | None  # (1, T, C, 16) pooled depth of each stored checkpoint
+    checkpoint_depths_m: jax.Array | None  # (1, T, C, B) pooled depth of each stored checkpoint
     rng: jax.Array  # PRNG key
 
 
@@ -169,6 +170,7 @@ class MjxQuadEnv:
         self.config: TaskConfig = self.world.config
         self.platform = self.world.platform
         self.observation_size = observation_size(self.config.observation)
+        self._block_rays = observation_block_rays(self.config.observation)  # (B, K)
         self.model = build_mjx_model(self.world)
         self.index = quad_index(self.model)
         self.mjx_model = mjx.put_model(self.model)
@@ -334,13 +336,13 @@ class MjxQuadEnv:
         return depths[None, :], counts
 
     def pooled_depths(self, depths_m):
-        """(..., 16) min-pooled depths of (..., 144) ray distances, as the observation has them."""
+        """(..., B) min-pooled depths of (..., 144) ray distances, as the observation has them."""
         pooled, _ = pool_depths(depths_m, self._context.ray_directions_body,
-                                self.config.depth_max_range_m, jnp)
+                                self.config.depth_max_range_m, jnp, self._block_rays)
         return pooled
 
     def _known_start_depths(self):
-        """Pooled depths (T, 16) at the track starts and (1, T, C, 16) at the initial checkpoint
+        """Pooled depths (T, B) at the track starts and (1, T, C, B) at the initial checkpoint
         hover states, cast once (see mjx_start_depths)."""
         bank = self._context.bank
         cast = jax.jit(jax.vmap(self.cast_depths))
@@ -375,7 +377,7 @@ class MjxQuadEnv:
                                       self._drag_high, xp=jnp,
                                       failure_focus=self.config.checkpoint_failure_focus)
         pooled = start_depths(self._track_start_depths, checkpoint_depths_m, start.track_id,
-                              start.checkpoint, start.from_checkpoint)  # (1, 16)
+                              start.checkpoint, start.from_checkpoint)  # (1, B)
         task, observation = begin_episodes(self.config, self._context, start,
                                            expand_pooled(pooled),
                                            speed_limit_mps(self.config.speed_limit_schedule,
@@ -387,7 +389,7 @@ class MjxQuadEnv:
 
     def _sense(self, key, observation, depths_m, held_depths_m, step_count):
         """Observation (1, obs) through the sensor models (mjquad.task.sensors), with the
-        random numbers drawn from `key`; returns (observation, held depth image (1, 16))."""
+        random numbers drawn from `key`; returns (observation, held depth image (1, B))."""
         keys = jax.random.split(key, 4)
         draws = SensorDraws(jax.random.normal(keys[0], (1, NUM_RAYS)),
                             jax.random.uniform(keys[1], (1, NUM_RAYS)),
@@ -400,8 +402,9 @@ class MjxQuadEnv:
         is the pooled image in the observation (starts cast no rays, see mjx_start_depths)."""
         depths = jnp.full((1, NUM_RAYS), -1.0)
         if self.config.uses_depth:
-            depths = expand_pooled(observation[None, 18:34])
-        sensed, held = self._sense(key, observation[None], depths, jnp.zeros((1, 16)),
+            depths = expand_pooled(observation[None, 18:18 + self._block_rays.shape[0]])
+        sensed, held = self._sense(key, observation[None], depths,
+                                   jnp.zeros((1, self._block_rays.shape[0])),
                                    jnp.zeros((1,), jnp.int32))
         return sensed[0], held
 
@@ -458,7 +461,7 @@ class MjxQuadEnv:
             "track_mask": track_mask,
         }
         if held_depths is not None:
-            info["held_depths_m"] = held_depths  # (1, 16) depth image the sensor models hold
+            info["held_depths_m"] = held_depths  # (1, B) depth image the sensor models hold
         if self.config.control_latency_max_steps > 0:  # static, as above
             rng, latency_key = jax.random.split(rng)
             info.update(self._start_latency(latency_key))

@@ -60,7 +60,11 @@ from mjquad.task.dynamics_randomization import NUM_UNIFORMS, draw_dynamics, nomi
 from mjquad.task.latency import delayed_actions, initial_action_buffer
 from mjquad.task.mixed_obstacles import ObstacleSet
 from mjquad.task.obstacles import TrunkSet
-from mjquad.task.observation import observation_size, rotation_matrix_from_quaternion
+from mjquad.task.observation import (
+    observation_block_rays,
+    observation_size,
+    rotation_matrix_from_quaternion,
+)
 from mjquad.task.reward import REWARD_TERMS
 from mjquad.task.sensors import depth_image, draw_sensor_noise, sense
 from mjquad.task.step import PhysicsState, StepResult, begin_episodes, step_metrics, task_step
@@ -247,8 +251,9 @@ class CpuTaskRunner:
         self.track_masks = None  # (N, T) bool of pin_tracks, else world.enabled_tracks for all
         self.state = None
         self.depths_m = None  # (N, 144) the rays the last observation was built from (m, -1: miss)
-        # (N, 16) pooled depth the sensor models last showed (held between depth updates)
-        self.held_depths_m = np.zeros((self.num_envs, 16))
+        # (N, B) pooled depth the sensor models last showed (held between depth updates)
+        self.held_depths_m = np.zeros(
+            (self.num_envs, observation_block_rays(self.config.observation).shape[0]))
         # Control latency (mjquad.task.latency): the last actions, newest first, and each
         # episode's delay in control steps.
         self.action_buffer = initial_action_buffer(

@@ -23,6 +23,8 @@ class ObservationVariant(str, enum.Enum):
     DEPTH = "depth"  # thesis §4.1.5: 34 values, the perception-aware task
     # `depth` with its vectors in the yaw-aligned (heading) frame: invariant to the world's yaw
     DEPTH_HEADING = "depth_heading"
+    # `depth_heading` with a finer depth image: 6 x 6 blocks of 2 x 2 rays (36 values)
+    DEPTH_HEADING_FINE = "depth_heading_fine"
     NO_DEPTH = "no_depth"  # the same without the 16 depth values (18 values)
     PRIVILEGED = "privileged"  # minimum-time RL baseline: absolute position, no yaw constraint
 
@@ -270,7 +272,8 @@ class TaskConfig:
     @property
     def uses_depth(self) -> bool:
         """Whether the observation (and the obstacle-avoidance reward) uses the depth rays."""
-        return self.observation in (ObservationVariant.DEPTH, ObservationVariant.DEPTH_HEADING)
+        return self.observation in (ObservationVariant.DEPTH, ObservationVariant.DEPTH_HEADING,
+                                    ObservationVariant.DEPTH_HEADING_FINE)
 
     @property
     def constrains_yaw(self) -> bool:

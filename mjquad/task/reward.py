@@ -119,11 +119,12 @@ def orientation_distance(body_x_world, visible_point_rel_m, xp=np):
 
 
 def obstacle_avoidance(velocity_mps, pooled_depths_m, pooled_directions_world, xp=np):
-    """r_OA of eq. 4.11: mean over the 16 measurements of min(0, -v.d / (1 + m^2)), <= 0.
+    """r_OA of eq. 4.11: mean over the B measurements of min(0, -v.d / (1 + m^2)), <= 0
+    (the thesis's 16; 36 with depth_heading_fine's finer image).
 
-    velocity_mps: (..., 3); pooled_depths_m: (..., 16); pooled_directions_world: (..., 16, 3).
+    velocity_mps: (..., 3); pooled_depths_m: (..., B); pooled_directions_world: (..., B, 3).
     """
-    along = xp.sum(pooled_directions_world * velocity_mps[..., None, :], axis=-1)  # (..., 16)
+    along = xp.sum(pooled_directions_world * velocity_mps[..., None, :], axis=-1)  # (..., B)
     per_measurement = xp.minimum(0.0, -along / (1.0 + pooled_depths_m**2))
     return xp.mean(per_measurement, axis=-1)
 

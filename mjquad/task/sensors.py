@@ -27,10 +27,15 @@ from typing import NamedTuple
 import numpy as np
 
 from mjquad.task.config import ObservationVariant, TaskConfig
-from mjquad.task.observation import DEPTH_GRID_SIZE, NUM_POOLED, NUM_RAYS, pool_depths
+from mjquad.task.observation import (
+    DEPTH_GRID_SIZE,
+    NUM_RAYS,
+    observation_block_rays,
+    pool_depths,
+)
 
 # First index of the velocity (3) and of the row-major rotation matrix (9) in each observation
-# variant (mjquad.task.observation), and of the 16 depths where there are any.
+# variant (mjquad.task.observation), and of the depths where there are any.
 STATE_LAYOUT = {
     ObservationVariant.DEPTH: {"velocity": 0, "rotation": 3, "depth": 18},
     ObservationVariant.NO_DEPTH: {"velocity": 0, "rotation": 3, "depth": None},
@@ -97,9 +102,10 @@ def sense(config: TaskConfig, observation, depths_m, held_depths_m, step_count,
     """The observation (N, obs size) with the sensor models of `config` applied.
 
     depths_m: (N, 144) true ray distances (m, -1: miss) the observation was built from;
-    held_depths_m: (N, 16) the pooled depth image last observed (ignored where a new one is due);
+    held_depths_m: (N, B) the pooled depth image last observed (ignored where a new one is due);
     step_count: (N,) int control steps taken in the episode (0 at its start: always a new image).
-    Returns (observation, pooled depths (N, 16) observed now, to hold for the next steps).
+    Returns (observation, pooled depths (N, B) observed now, to hold for the next steps); B is
+    the number of the variant's depth blocks (observation_block_rays).
     """
     layout = STATE_LAYOUT.get(config.observation)
     if layout is None:
@@ -115,11 +121,13 @@ def sense(config: TaskConfig, observation, depths_m, held_depths_m, step_count,
     perturbation = rotation_from_axis_angle(config.attitude_noise_std_rad * draws.attitude_normal,
                                             xp)
     parts[start] = (rotation @ perturbation).reshape(-1, 9)
-    pooled = xp.zeros((observation.shape[0], NUM_POOLED), dtype=observation.dtype)
+    block_rays = observation_block_rays(config.observation)
+    pooled = xp.zeros((observation.shape[0], block_rays.shape[0]), dtype=observation.dtype)
     if layout["depth"] is not None:
         sensed = noisy_depths(depths_m, draws, config.depth_noise_std_fraction,
                               config.depth_dropout_probability, config.depth_max_range_m, xp)
-        fresh, _ = pool_depths(sensed, ray_directions_body, config.depth_max_range_m, xp)
+        fresh, _ = pool_depths(sensed, ray_directions_body, config.depth_max_range_m, xp,
+                               block_rays)
         due = (xp.asarray(step_count) % config.depth_update_every_steps) == 0  # (N,)
         pooled = xp.where(due[:, None], fresh, held_depths_m)
         parts[layout["depth"]] = pooled

@@ -41,8 +41,8 @@ from mjquad.task.procedural_sight import (
     trunks_sdf_compiled,
 )
 from mjquad.task.observation import (
-    BLOCK_RAYS,
     build_observation,
+    observation_block_rays,
     pool_depths,
     rotation_matrix_from_quaternion,
 )
@@ -238,12 +238,13 @@ def _is_float64(*arrays) -> bool:
 def _observe(config: TaskConfig, context: TaskContext, physics: PhysicsState, rotation,
              next_waypoint_m, visible_m, depths_m, xp, compiled=True):
     """Observation and pooled depth directions (world frame) for the current state."""
+    block_rays = observation_block_rays(config.observation)
     if xp is np and compiled and _is_float64(depths_m, rotation):
         pooled, _, directions_world = pool_depths_world(
-            depths_m, BLOCK_RAYS, context.ray_directions_body, config.depth_max_range_m, rotation)
+            depths_m, block_rays, context.ray_directions_body, config.depth_max_range_m, rotation)
     else:
         pooled, directions_body = pool_depths(
-            depths_m, context.ray_directions_body, config.depth_max_range_m, xp)
+            depths_m, context.ray_directions_body, config.depth_max_range_m, xp, block_rays)
         directions_world = xp.sum(rotation[..., None, :, :] * directions_body[..., None, :],
                                   axis=-1)
     observation = build_observation(
