@@ -12,6 +12,13 @@ import pytest
 
 import mjquad  # noqa: F401  (registers the IDs)
 from mjquad.task.config import TaskConfigError, default_task_config
+from mjquad.task.observation import (
+    build_observation,
+    heading_cos_sin,
+    observation_block_rays,
+    pool_depths,
+    rotation_matrix_from_quaternion,
+)
 from mjquad.task.sensors import (SensorDraws, draw_sensor_noise, noisy_depths,
                                  rotation_from_axis_angle, sense)
 
@@ -94,6 +101,61 @@ def test_numpy_and_jax_apply_the_same_noise_to_the_same_numbers():
     np.testing.assert_array_equal(obs_np[1::2, 18:34], held[1::2].astype(np.float32))
     assert np.all(obs_np[0::2, 18:34] != held[0::2].astype(np.float32))
     env.close()
+
+
+@pytest.mark.parametrize("variant", ["depth_heading", "depth_heading_fine"])
+def test_heading_observations_are_the_ones_of_the_noisy_state(variant):
+    """The sensor models on a heading-frame observation equal the observation built from the
+    noisy state: world velocity v + R_psi n and attitude R P, heading and all."""
+    rng = np.random.default_rng(5)
+    n = 6
+    rotation = rotation_matrix_from_quaternion(rng.normal(size=(n, 4)) * [4.0, 1.0, 1.0, 4.0])
+    position, velocity = rng.normal(size=(n, 3)), rng.normal(size=(n, 3)) * 5.0
+    waypoint, visible = rng.normal(size=(n, 3)) * 3.0, rng.normal(size=(n, 3)) * 3.0
+    blocks = observation_block_rays(variant).shape[0]
+    depths = rng.uniform(0.5, 12.0, (n, 144))
+    directions = np.tile([1.0, 0.0, 0.0], (144, 1))
+    pooled, _ = pool_depths(depths, directions, 10.0, np, observation_block_rays(variant))
+    truth = build_observation(variant, position, rotation, velocity, waypoint, visible, pooled)
+    config = default_task_config(observation=variant, velocity_noise_std_mps=0.3,
+                                 attitude_noise_std_rad=0.2)
+    draws = draw_sensor_noise(np.random.default_rng(6), n)
+    sensed, _ = sense(config, truth, depths, np.zeros((n, blocks)), np.zeros(n, int), draws,
+                      directions)
+    perturbation = rotation_from_axis_angle(0.2 * draws.attitude_normal)
+    cos, sin = heading_cos_sin(rotation)
+    # n is drawn in the true heading frame: R_psi n in the world.
+    noise = 0.3 * draws.velocity_normal
+    noise_world = np.stack([cos * noise[:, 0] - sin * noise[:, 1],
+                            sin * noise[:, 0] + cos * noise[:, 1], noise[:, 2]], axis=-1)
+    expected = build_observation(variant, position, rotation @ perturbation, velocity + noise_world,
+                                 waypoint, visible, pooled)
+    np.testing.assert_allclose(sensed, expected, atol=1e-12)
+    np.testing.assert_allclose(sensed[:, 6], 0.0, atol=1e-12)  # the yaw residual stays zero
+    on_jax, _ = sense(config, jnp.asarray(truth), jnp.asarray(depths), jnp.zeros((n, blocks)),
+                      jnp.zeros(n, int), SensorDraws(*(jnp.asarray(d) for d in draws)),
+                      jnp.asarray(directions), jnp)
+    np.testing.assert_allclose(np.asarray(on_jax), sensed, atol=1e-5)
+    assert np.abs(sensed[:, 12:18] - truth[:, 12:18]).max() > 1e-3  # the yaw error turned them
+
+
+def test_a_yaw_error_turns_the_heading_frame_vectors_back():
+    # A level drone heading along world x, a pure yaw error of 0.1 rad (about body z): its
+    # heading frame turns by 0.1, so a velocity and a waypoint along x read turned by -0.1.
+    config = default_task_config(observation="depth_heading", attitude_noise_std_rad=0.1)
+    truth = build_observation("depth_heading", np.zeros((1, 3)), np.eye(3)[None],
+                              np.array([[2.0, 0.0, 0.0]]), np.array([[1.0, 0.0, 0.5]]),
+                              np.array([[0.0, 3.0, 0.0]]), np.full((1, 16), 10.0))
+    draws = SensorDraws(np.zeros((1, 144)), np.ones((1, 144)), np.zeros((1, 3)),
+                        np.array([[0.0, 0.0, 1.0]]))
+    sensed, _ = sense(config, truth, np.full((1, 144), -1.0), np.zeros((1, 16)), np.zeros(1, int),
+                      draws, np.tile([1.0, 0.0, 0.0], (144, 1)))
+    c, s = np.cos(0.1), np.sin(0.1)
+    np.testing.assert_allclose(sensed[0, 0:3], [2.0 * c, -2.0 * s, 0.0], atol=1e-12)
+    np.testing.assert_allclose(sensed[0, 3:12], np.eye(3).reshape(9), atol=1e-12)
+    np.testing.assert_allclose(sensed[0, 12:15], [c, -s, 0.5], atol=1e-12)
+    np.testing.assert_allclose(sensed[0, 15:18], [3.0 * s, 3.0 * c, 0.0], atol=1e-12)
+    np.testing.assert_allclose(sensed[0, 18:34], 10.0)
 
 
 def test_cpu_env_noise_has_the_configured_std():

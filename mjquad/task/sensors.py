@@ -9,12 +9,17 @@ drone would measure imperfectly. Reward and termination keep reading the true st
   depth     each ray's hit distance d becomes clip(d * (1 + depth_noise_std_fraction * n), 0,
             max range), n ~ N(0, 1) (a ray that hits nothing keeps reading the range); with
             probability depth_dropout_probability the ray reads the max range instead; then the
-            3 x 3 min-pooling of the observation. With depth_rate_hz the pooled image is only
+            min-pooling of the observation. With depth_rate_hz the pooled image is only
             renewed every depth_update_every_steps control steps (and at every episode start)
             and held in between.
   velocity  + velocity_noise_std_mps * n per axis (world frame, m/s).
   attitude  R -> R @ exp([attitude_noise_std_rad * n]x): a small random rotation about the
             body axes (Rodrigues' formula), so the observed matrix stays a rotation.
+
+The heading-frame observations (depth_heading, depth_heading_fine) are the ones built from the
+noisy velocity and attitude: the heading frame is that of the noisy attitude, so its yaw error
+turns the velocity, waypoint and visible-point vectors as well, and the rotation block keeps a
+zero yaw residual. The velocity noise, isotropic, is the same in any frame.
 
 The random numbers come in as `SensorDraws` from the backend (a NumPy Generator per env on the
 CPU, jax.random on MJX), so both run the same arithmetic on the same numbers.
@@ -30,16 +35,24 @@ from mjquad.task.config import ObservationVariant, TaskConfig
 from mjquad.task.observation import (
     DEPTH_GRID_SIZE,
     NUM_RAYS,
+    heading_cos_sin,
     observation_block_rays,
     pool_depths,
+    to_heading_frame,
 )
 
 # First index of the velocity (3) and of the row-major rotation matrix (9) in each observation
 # variant (mjquad.task.observation), and of the depths where there are any.
+# Heading variants also name the first index of their two guidance vectors (next waypoint and
+# visible point), which turn with the heading of the noisy attitude.
 STATE_LAYOUT = {
     ObservationVariant.DEPTH: {"velocity": 0, "rotation": 3, "depth": 18},
     ObservationVariant.NO_DEPTH: {"velocity": 0, "rotation": 3, "depth": None},
     ObservationVariant.PRIVILEGED: {"velocity": 3, "rotation": 6, "depth": None},
+    ObservationVariant.DEPTH_HEADING: {"velocity": 0, "rotation": 3, "depth": 18,
+                                       "heading_guidance": 12},
+    ObservationVariant.DEPTH_HEADING_FINE: {"velocity": 0, "rotation": 3, "depth": 18,
+                                            "heading_guidance": 12},
 }
 
 
@@ -97,6 +110,21 @@ def rotation_from_axis_angle(rotation_vector, xp=np):
     return xp.eye(3) + sin_ratio * skew + cos_ratio * (skew @ skew)
 
 
+def _turn_to_the_noisy_heading(parts: dict, layout: dict, observation, xp) -> None:
+    """Turn a heading-frame observation's noisy velocity and rotation block (in parts) and its
+    guidance vectors (from observation) into the heading frame of the noisy attitude: its
+    heading in the true one is the yaw error, by which every vector turns back."""
+    velocity, rotation = layout["velocity"], layout["rotation"]
+    noisy = parts[rotation].reshape(-1, 3, 3)  # R_psi^T R P
+    cos, sin = heading_cos_sin(noisy, xp)
+    parts[velocity] = to_heading_frame(parts[velocity], cos, sin, xp)
+    parts[rotation] = xp.swapaxes(to_heading_frame(xp.swapaxes(noisy, -1, -2), cos[:, None],
+                                                   sin[:, None], xp), -1, -2).reshape(-1, 9)
+    start = layout["heading_guidance"]
+    guidance = observation[:, start:start + 6].reshape(-1, 2, 3)
+    parts[start] = to_heading_frame(guidance, cos[:, None], sin[:, None], xp).reshape(-1, 6)
+
+
 def sense(config: TaskConfig, observation, depths_m, held_depths_m, step_count,
           draws: SensorDraws, ray_directions_body, xp=np):
     """The observation (N, obs size) with the sensor models of `config` applied.
@@ -121,6 +149,8 @@ def sense(config: TaskConfig, observation, depths_m, held_depths_m, step_count,
     perturbation = rotation_from_axis_angle(config.attitude_noise_std_rad * draws.attitude_normal,
                                             xp)
     parts[start] = (rotation @ perturbation).reshape(-1, 9)
+    if "heading_guidance" in layout:
+        _turn_to_the_noisy_heading(parts, layout, observation, xp)
     block_rays = observation_block_rays(config.observation)
     pooled = xp.zeros((observation.shape[0], block_rays.shape[0]), dtype=observation.dtype)
     if layout["depth"] is not None:
