@@ -119,9 +119,9 @@ _FINE_BLOCK_RAYS = block_ray_indices(FINE_POOL_SIZE)  # (36, 4)
 
 
 def observation_block_rays(variant) -> np.ndarray:
-    """The pooling blocks (B, K) of `variant`'s depth image (the thesis's 16 but for
-    depth_heading_fine's 36); variants without depth pool the thesis's blocks for r_OA's sake
-    (it is off for them)."""
+    """The pooling blocks (B, K) of `variant`'s depth image: the thesis's 16 blocks of 3 x 3
+    rays, or depth_heading_fine's 36 of 2 x 2. Variants without depth get the thesis's (their
+    pooling is unused: they cast no rays and r_OA is off)."""
     if ObservationVariant(variant) == ObservationVariant.DEPTH_HEADING_FINE:
         return _FINE_BLOCK_RAYS
     return BLOCK_RAYS
