@@ -36,6 +36,9 @@ obstacles nearer the waypoints, drawn and cached as a bank of their own.
   MjQuad-MixedTurns-v0      MixedRandom's worlds where 70 % of the tracks turn sharply (right
                             angles or a zig-zag, 4-8 waypoints) through waypoint tolerances of
                             0.3-1.0 m (mjquad.scene.random_mixed.TURNING)
+  MjQuad-MixedIndoor-v0     MixedTurns' tracks inside buildings: walls across 1-3 legs with a
+                            door 1.0-1.4 m wide each, upright columns, furniture and always a
+                            ceiling, on the office's measures (mjquad.scene.random_mixed.INDOOR)
 
 Every family is registered in each task version (mjquad.task.config.TASK_VERSIONS):
   v0  the thesis's task: CTBR actions at 100 Hz with 2 RK4 substeps of 5 ms, the 34-d

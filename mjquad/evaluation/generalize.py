@@ -40,7 +40,8 @@ from mjquad.world.specs import SPECS
 # (the label of the evaluation set). Both keep seeds from HELD_OUT_FIRST_SEED on out of training.
 FAMILIES = {spec.family: spec.scene for spec in SPECS.values() if spec.is_procedural}
 assert mixed_random.HELD_OUT_FIRST_SEED == HELD_OUT_FIRST_SEED
-SET_NAMES = {"MixedTurns": "mixed_turns"}  # the evaluated set's name, where not the scene's
+# the evaluated set's name, where not the scene's
+SET_NAMES = {"MixedTurns": "mixed_turns", "MixedIndoor": "mixed_indoor"}
 
 
 def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: int = 1,
@@ -55,7 +56,8 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
     same arguments); None: drawn here.
 
     family: "ForestRandom" (the forests of `distribution`), "MixedRandom" (the mixed worlds
-    of mjquad.scene.random_mixed) or "MixedTurns" (its TURNING distribution); `distribution` is
+    of mjquad.scene.random_mixed), "MixedTurns" (its TURNING distribution) or "MixedIndoor"
+    (its INDOOR one); `distribution` is
     used by ForestRandom alone. Each is drawn for the
     pilot's platform (mjquad.evaluation.pilots.pilot_platform: a policy's own), whose collision
     radius the tracks' clearances build on.

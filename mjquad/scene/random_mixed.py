@@ -1,5 +1,5 @@
-"""Procedural mixed worlds with a track each: the training distributions of MjQuad-MixedRandom
-and MjQuad-MixedTurns.
+"""Procedural mixed worlds with a track each: the training distributions of MjQuad-MixedRandom,
+MjQuad-MixedTurns and MjQuad-MixedIndoor.
 
 A variant is drawn from one integer seed in a local frame whose +x is the direction of travel,
 then turned as a whole (obstacles, track, guiding path) by a uniform yaw about world z, so a
@@ -20,7 +20,9 @@ variant may be flown in any direction. In the local frame, on a `length_m` x `wi
   lateral offsets and heights (`altitude_range_m`), each passed along the direction from the
   previous point; or, for `turning_probability` of the variants (0 here, 0.7 in TURNING, the
   distribution of MjQuad-MixedTurns), 4-8 waypoints that swing from one long side of the patch
-  to the other at right angles or in a zig-zag, with a tolerance of `turn_tolerance_range_m`.
+  to the other at right angles or in a zig-zag, with a tolerance of `turn_tolerance_range_m`
+  (INDOOR, the distribution of MjQuad-MixedIndoor, draws those in rooms: doors, columns,
+  furniture and a ceiling on the office's measures).
   Obstacles whose surface comes closer than the drone's collision radius plus
   `waypoint_margin_m` to the start or a waypoint are removed (gates excepted).
 
@@ -528,3 +530,20 @@ def patch_scene(distribution: MixedDistribution = MixedDistribution(),
 # MjQuad-MixedTurns: the mixed worlds where most tracks turn sharply (_draw_turning_points), with
 # waypoint tolerances as tight as the office's and the obstacle course's.
 TURNING = MixedDistribution(turning_probability=0.7)
+
+# MjQuad-MixedIndoor: the mixed worlds made like the inside of a building, on the office's
+# measures (mjquad.scene.office: doors 1.0 x 2.2 m, a ceiling at 3 m, tracks at 1-2 m, waypoint
+# tolerance 0.6 m): always a ceiling 1.0-1.5 m above the highest track point, walls across 1-3
+# legs with a door-sized opening each (1.0-1.4 m wide, 1.9-2.3 m tall, up to 0.8 m off the
+# straight leg), upright columns instead of leaning trunks, sparse (0-0.02 per m2), furniture
+# (blocks 0.5-2 m high), fewer gates, and TURNING's sharply turning tracks. Its guiding paths keep
+# 0.4 m from the obstacles where they can (the collision radius plus 0.15 m), not 0.6 m: a door
+# narrower than 1.2 m leaves no path 0.6 m from both of its sides.
+INDOOR = MixedDistribution(
+    turning_probability=0.7, wall_probability=1.0, max_walls=3,
+    opening_width_range_m=(1.0, 1.4), opening_height_range_m=(1.9, 2.3), opening_jitter_m=0.8,
+    ceiling_probability=1.0, ceiling_gap_range_m=(1.0, 1.5), altitude_range_m=(1.0, 2.0),
+    density_range_per_m2=(0.0, 0.02), radius_low_range_m=(0.1, 0.2),
+    radius_high_range_m=(0.2, 0.35), max_tilt_deg=0.0, gate_probability=0.3,
+    block_density_range_per_m2=(0.005, 0.02), block_height_range_m=(0.5, 2.0),
+    planner_margin_m=0.15)

@@ -1,5 +1,6 @@
-"""The worlds of MjQuad-MixedRandom and MjQuad-MixedTurns: banks of procedural mixed-world
-variants, one per seed (MixedTurns: of the distribution mjquad.scene.random_mixed.TURNING).
+"""The worlds of MjQuad-MixedRandom, MjQuad-MixedTurns and MjQuad-MixedIndoor: banks of procedural
+mixed-world variants, one per seed (MixedTurns: of the distribution
+mjquad.scene.random_mixed.TURNING; MixedIndoor: of INDOOR).
 
 Each variant (mjquad.scene.random_mixed) is a track of the bank with its own obstacles (leaning
 trunks, boxes, an optional ceiling: TaskContext.trunks holds an
@@ -26,6 +27,7 @@ from typing import Sequence
 from mjquad.quad.params import Platform, load_platform
 from mjquad.scene import load_scene
 from mjquad.scene.random_mixed import (
+    INDOOR,
     SCENE_NAME,
     TURNING,
     MixedDistribution,
@@ -39,7 +41,8 @@ from mjquad.world.task_world import TaskWorld, build_task_world
 
 DEFAULT_NUM_VARIANTS = 1024
 # The distribution each mixed family (MjQuad-<family>) draws its variants from; they share a scene.
-FAMILY_DISTRIBUTIONS = {"MixedRandom": MixedDistribution(), "MixedTurns": TURNING}
+FAMILY_DISTRIBUTIONS = {"MixedRandom": MixedDistribution(), "MixedTurns": TURNING,
+                        "MixedIndoor": INDOOR}
 HELD_OUT_FIRST_SEED = 1_000_000
 
 
@@ -84,3 +87,12 @@ def random_turns_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int
     """random_mixed_world of the TURNING distribution (MjQuad-MixedTurns)."""
     return random_mixed_world(num_variants, first_seed, config, platform,
                               FAMILY_DISTRIBUTIONS["MixedTurns"], processes, waypoint_margin_m)
+
+
+def random_indoor_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int = 0,
+                        config: TaskConfig | None = None, platform: Platform | None = None,
+                        processes: int | None = None,
+                        waypoint_margin_m: float | None = None) -> TaskWorld:
+    """random_mixed_world of the INDOOR distribution (MjQuad-MixedIndoor)."""
+    return random_mixed_world(num_variants, first_seed, config, platform,
+                              FAMILY_DISTRIBUTIONS["MixedIndoor"], processes, waypoint_margin_m)

@@ -161,6 +161,10 @@ def _family_specs(version: str) -> list[EnvSpec]:
                 summary="MixedRandom's worlds where 70 % of the tracks turn sharply (right "
                         "angles or a zig-zag) through tight waypoints: the keywords of "
                         "ForestRandom"),
+        EnvSpec("MixedIndoor", version, "procedural", "mixed_random",
+                generator="mixed_random:random_indoor_world",
+                summary="MixedTurns' tracks inside buildings: doors, columns, furniture and a "
+                        "ceiling on the office's measures: the keywords of ForestRandom"),
     ]
 
 
