@@ -9,6 +9,7 @@ from mjquad.quad.params import load_platform
 from mjquad.scene.random_mixed import INDOOR, sample_mixed_variants
 from mjquad.task.config import default_task_config
 from mjquad.task.mixed_obstacles import obstacle_set, obstacles_sdf
+from mjquad.track.clearances import PROCEDURAL_PLANNING_MARGIN_M
 from mjquad.world.mixed_random import HELD_OUT_FIRST_SEED
 
 SEEDS = range(12)
@@ -84,9 +85,9 @@ def test_indoor_variants_have_a_ceiling_doors_and_upright_columns(bank):
     assert widths.min() >= INDOOR.opening_width_range_m[0] - 1e-9
     assert widths.max() <= INDOOR.opening_width_range_m[1] + 1e-9
     assert heights.max() <= INDOOR.opening_height_range_m[1] + 1e-9
-    # Narrower than the 1.2 m that a path 0.6 m from both sides would need: why its paths keep
-    # 0.4 m (INDOOR.planner_margin_m).
-    assert widths.min() < 2 * (radius + 0.35)
+    # Narrower than the 1.2 m that a path at the procedural families' 0.6 m from both sides would
+    # need: why its paths keep 0.4 m (INDOOR.planner_margin_m).
+    assert widths.min() < 2 * (radius + PROCEDURAL_PLANNING_MARGIN_M)
 
 
 def test_mixed_indoor_ids_and_generalize_family():

@@ -2,13 +2,14 @@
 of 30 runs on its track) still finishes its track in at least 90 % of 30 evaluation runs and keeps
 at least 90 % of its mean speed, so that a change of the task, the observation or the physics
 that breaks or slows one of them cannot land unnoticed. The speed-capped generalizing policy is
-held the same way on three shipped forests it never trained on, the long-schedule one on forest_0
-and office_0, and the minimum-time RL
-baselines of the racing tracks and office_3 on theirs."""
+held the same way on three shipped forests it never trained on, the long-schedule one and its
+fine-tune at 12 m/s on forest_0 and office_0, the indoor one on held-out worlds of its family, and
+the minimum-time RL baselines of the racing tracks and office_3 on theirs."""
 
 import pytest
 
 from mjquad.evaluation.evaluate import evaluate
+from mjquad.evaluation.generalize import evaluate_unseen_forests
 from mjquad.evaluation.pilots import evaluation_config, load_pilot
 from mjquad.paths import policies_dir
 
@@ -32,6 +33,15 @@ GENERALIZING_CAP15_MEAN_SPEED_MPS = {"forest_0": 6.37, "forest_1": 6.49, "forest
 # procedural mixed worlds only: `mjquad generalize --tracks forest_0 office_0 --track-runs 30`
 # gave 30/30 on each at these mean speeds when it shipped (README, Generalization).
 GENERALIZING_800M_MEAN_SPEED_MPS = {"forest_0": 13.12, "office_0": 14.25}
+# policies/mixed_random.800m.ft12.npz (the 800M policy fine-tuned with the limit at 12 m/s):
+# `mjquad generalize --tracks forest_0 office_0 --track-runs 30` gave 30/30 on each at these mean
+# speeds when it shipped (README, Generalization, "Fine-tuned with the critic warmed").
+GENERALIZING_FT12_MEAN_SPEED_MPS = {"forest_0": 11.18, "office_0": 12.10}
+# policies/mixed_indoor.npz (trained on MjQuad-MixedIndoor-v1) on the first 20 held-out variants
+# of its family (`evaluate_unseen_forests(..., num_forests=20, family="MixedIndoor")`, the first
+# 20 worlds of `mjquad generalize --family MixedIndoor --forests 100`): 15 of 20 at this mean
+# speed when it shipped; 74 % of all 100.
+INDOOR_HELD_OUT_20_SUCCESSES, INDOOR_HELD_OUT_20_MEAN_SPEED_MPS = 15, 7.48
 # policies/<track>.privileged.npz (minimum-time RL, JAX PPO on -v1 with the success-gated limit;
 # office_3's with the path point ranked by the direction of flight), `mjquad eval --policy
 # policies/<track>.privileged.npz --track <track> --runs 30` when they shipped: 30/30 each at these
@@ -76,6 +86,25 @@ def test_long_schedule_generalizing_policy_flies_unseen_shipped_tracks(track):
     summary = evaluate(str(policies_dir() / "mixed_random.800m.npz"), track, runs=10, nthread=2).summary
     assert summary.runs == 10
     assert_keeps_90_percent(summary, GENERALIZING_800M_MEAN_SPEED_MPS[track], track)
+
+
+@pytest.mark.parametrize("track", sorted(GENERALIZING_FT12_MEAN_SPEED_MPS))
+def test_generalizing_policy_fine_tuned_at_12_mps_flies_unseen_shipped_tracks(track):
+    summary = evaluate(str(policies_dir() / "mixed_random.800m.ft12.npz"), track, runs=10,
+                       nthread=2).summary
+    assert summary.runs == 10
+    assert_keeps_90_percent(summary, GENERALIZING_FT12_MEAN_SPEED_MPS[track], track)
+
+
+def test_indoor_policy_flies_held_out_worlds_of_its_family():
+    """One success fewer than when it shipped is allowed (a change of one world's outcome), not
+    two; the speed keeps 90 %."""
+    summary = evaluate_unseen_forests(str(policies_dir() / "mixed_indoor.npz"), num_forests=20,
+                                      family="MixedIndoor", nthread=2).summary
+    assert summary.runs == 20
+    successes = round(summary.success_rate * summary.runs)
+    assert successes >= INDOOR_HELD_OUT_20_SUCCESSES - 1, (successes, summary.crashes[:3])
+    assert summary.mean_speed_mps >= 0.9 * INDOOR_HELD_OUT_20_MEAN_SPEED_MPS, summary.mean_speed_mps
 
 
 @pytest.mark.parametrize("track", sorted(MIN_TIME_RL_MEAN_SPEED_MPS))
