@@ -2,7 +2,7 @@
 
   mjquad eval    --policy P --track T [--runs 30] [--seed S] [--out DIR]
   mjquad compare [--tracks T ...] [--methods M ...] [--runs 30] [--out DIR]
-  mjquad generalize --policy P [P ...] [--forests 100] [--family MixedRandom|MixedTurns|MixedIndoor] [--tracks T ...]
+  mjquad generalize --policy P [P ...] [--forests 100] [--family MixedRandom|MixedTurns|MixedIndoor|MixedHallways] [--tracks T ...]
                     [--by-feature] [--out DIR]
   mjquad render  --policy P --track T -o flight.mp4 [--plot traj.png]
   mjquad demo    [--out DIR]
@@ -81,8 +81,10 @@ def _add_generalize(subparsers) -> None:
                                                    if spec.is_procedural)),
                         help="procedural family of the held-out variants: ForestRandom "
                              "(default), MixedRandom (leaning trunks, ceilings, any heading), "
-                             "MixedTurns (MixedRandom with sharply turning tracks) or "
-                             "MixedIndoor (MixedTurns inside buildings: doors, a ceiling)")
+                             "MixedTurns (MixedRandom with sharply turning tracks), "
+                             "MixedIndoor (MixedTurns inside buildings: doors, a ceiling) or "
+                             "MixedHallways (MixedIndoor with hallways that the tracks turn "
+                             "out of)")
     parser.add_argument("--tracks", nargs="*", default=[], help="further tracks to fly")
     parser.add_argument("--track-runs", type=int, default=10, help="runs per track (default 10)")
     parser.add_argument("--polynomial-speeds", type=float, nargs="*", default=[],

@@ -39,6 +39,10 @@ obstacles nearer the waypoints, drawn and cached as a bank of their own.
   MjQuad-MixedIndoor-v0     MixedTurns' tracks inside buildings: walls across 1-3 legs with a
                             door 1.0-1.4 m wide each, upright columns, furniture and always a
                             ceiling, on the office's measures (mjquad.scene.random_mixed.INDOOR)
+  MjQuad-MixedHallways-v0   MixedIndoor's worlds where the right-angle tracks run along hallways
+                            1.8-2.6 m wide and turn out of them through side doors, with a wall
+                            half a hallway's width past each turn
+                            (mjquad.scene.random_mixed.HALLWAYS)
 
 Every family is registered in each task version (mjquad.task.config.TASK_VERSIONS):
   v0  the thesis's task: CTBR actions at 100 Hz with 2 RK4 substeps of 5 ms, the 34-d

@@ -38,7 +38,7 @@ def forest_env():
 def test_every_id_is_registered_and_unknown_tracks_list_the_available_ones():
     assert set(env_ids()) <= set(gymnasium.registry)
     families = {"Forest", "Office", "Racing", "ObstacleCourse", "ForestMulti", "ForestRandom",
-                "MixedRandom", "MixedTurns", "MixedIndoor"}
+                "MixedRandom", "MixedTurns", "MixedIndoor", "MixedHallways"}
     assert {f"MjQuad-{family}-{version}" for family in families
             for version in ("v0", "v1")} == set(env_ids())
     with pytest.raises(UnknownTrackError, match="available tracks: .*forest_1"):

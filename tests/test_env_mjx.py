@@ -168,7 +168,7 @@ def test_sb3_adapter_reports_terminal_observation_and_time_limit(vector_env):
 
 def test_ids_and_track_sets():
     families = ["Forest", "Office", "Racing", "ObstacleCourse", "ForestMulti", "ForestRandom",
-                "MixedRandom", "MixedTurns", "MixedIndoor"]
+                "MixedRandom", "MixedTurns", "MixedIndoor", "MixedHallways"]
     assert env_ids() == [f"MjQuad-{family}-{version}" for version in ("v0", "v1")
                          for family in families]
     with pytest.raises(UnknownEnvIdError, match="MjQuad-Forest-v0"):

@@ -41,7 +41,8 @@ from mjquad.world.specs import SPECS
 FAMILIES = {spec.family: spec.scene for spec in SPECS.values() if spec.is_procedural}
 assert mixed_random.HELD_OUT_FIRST_SEED == HELD_OUT_FIRST_SEED
 # the evaluated set's name, where not the scene's
-SET_NAMES = {"MixedTurns": "mixed_turns", "MixedIndoor": "mixed_indoor"}
+SET_NAMES = {"MixedTurns": "mixed_turns", "MixedIndoor": "mixed_indoor",
+             "MixedHallways": "mixed_hallways"}
 
 
 def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: int = 1,
@@ -56,8 +57,8 @@ def evaluate_unseen_forests(pilot: Pilot | str, num_forests: int = 100, runs: in
     same arguments); None: drawn here.
 
     family: "ForestRandom" (the forests of `distribution`), "MixedRandom" (the mixed worlds
-    of mjquad.scene.random_mixed), "MixedTurns" (its TURNING distribution) or "MixedIndoor"
-    (its INDOOR one); `distribution` is
+    of mjquad.scene.random_mixed), "MixedTurns" (its TURNING distribution), "MixedIndoor"
+    (its INDOOR one) or "MixedHallways" (HALLWAYS); `distribution` is
     used by ForestRandom alone. Each is drawn for the
     pilot's platform (mjquad.evaluation.pilots.pilot_platform: a policy's own), whose collision
     radius the tracks' clearances build on.

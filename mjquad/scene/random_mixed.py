@@ -1,5 +1,5 @@
 """Procedural mixed worlds with a track each: the training distributions of MjQuad-MixedRandom,
-MjQuad-MixedTurns and MjQuad-MixedIndoor.
+MjQuad-MixedTurns, MjQuad-MixedIndoor and MjQuad-MixedHallways.
 
 A variant is drawn from one integer seed in a local frame whose +x is the direction of travel,
 then turned as a whole (obstacles, track, guiding path) by a uniform yaw about world z, so a
@@ -22,9 +22,10 @@ variant may be flown in any direction. In the local frame, on a `length_m` x `wi
   distribution of MjQuad-MixedTurns), 4-8 waypoints that swing from one long side of the patch
   to the other at right angles or in a zig-zag, with a tolerance of `turn_tolerance_range_m`
   (INDOOR, the distribution of MjQuad-MixedIndoor, draws those in rooms: doors, columns,
-  furniture and a ceiling on the office's measures).
+  furniture and a ceiling on the office's measures; HALLWAYS, of MjQuad-MixedHallways, also
+  lines `corridor_probability` of the right-angle tracks' legs with hallways, `_corridor`).
   Obstacles whose surface comes closer than the drone's collision radius plus
-  `waypoint_margin_m` to the start or a waypoint are removed (gates excepted).
+  `waypoint_margin_m` to the start or a waypoint are removed (gates and hallways excepted).
 
 The guiding path is planned in the local frame (mjquad.track.planner) on a grid SDF of the
 variant (`planning_sdf`), then turned with the rest; a seed whose track cannot be planned draws
@@ -40,7 +41,7 @@ atomic file per seed.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -60,6 +61,9 @@ from mjquad.track.planner import PlannerSettings, plan_guiding_path
 from mjquad.track.schema import Track
 
 SCENE_NAME = "mixed_random"
+# Boxes of one hallway at most: each side wall in at most two pieces around a door (or three
+# when both doors are on one side, the other side then whole), and a wall across either end.
+CORRIDOR_MAX_BOXES = 6
 # Part of the cache key: raise it whenever the drawing of a variant changes.
 CACHE_VERSION = 2
 
@@ -115,6 +119,12 @@ class MixedDistribution:
     square_turn_probability: float = 0.5  # of those: right-angle turns, else a zig-zag
     turn_tolerance_range_m: tuple = (0.3, 1.0)  # their waypoint tolerance, one per variant
     min_wall_leg_m: float = 1.5  # a wall crosses only a leg that advances this far along x
+    # --- hallways (none but in HALLWAYS, the distribution of MjQuad-MixedHallways) ---
+    corridor_probability: float = 0.0  # share of the turning tracks that get hallways
+    max_corridors: int = 3  # hallways along 1..max_corridors legs, no two of them adjacent
+    corridor_width_range_m: tuple = (1.8, 2.6)  # between the wall surfaces
+    corridor_opening_range_m: tuple = (1.0, 1.6)  # the side door where the track enters or leaves
+    min_corridor_leg_m: float = 2.0  # a hallway lines only a leg at least this long
 
     @property
     def max_capsules(self) -> int:
@@ -125,7 +135,8 @@ class MixedDistribution:
     def max_boxes(self) -> int:
         """Upper bound of a variant's box count (the padded size of the box arrays)."""
         blocks = int(math.ceil(self.block_density_range_per_m2[1] * self.length_m * self.width_m))
-        return 4 * self.max_walls + 4 * self.max_gates + blocks
+        hallways = CORRIDOR_MAX_BOXES * self.max_corridors if self.corridor_probability > 0 else 0
+        return 4 * self.max_walls + 4 * self.max_gates + blocks + hallways
 
     @property
     def local_lo(self) -> np.ndarray:
@@ -289,6 +300,76 @@ def _gate_boxes(rng, d: MixedDistribution, waypoints, directions):
             gated)
 
 
+def _corridor_boxes(rng, d: MixedDistribution, points, top_m):
+    """Boxes (centres (n, 3), half sizes (n, 3)) of hallways along some legs of a track whose legs
+    run straight across or along the patch (the right-angle turning tracks): of the legs at
+    least min_corridor_leg_m long and parallel to an axis, 1..max_corridors, no two adjacent,
+    each get a hallway (see _corridor)."""
+    deltas = np.diff(points[:, :2], axis=0)
+    lengths = np.linalg.norm(deltas, axis=-1)
+    aligned = np.min(np.abs(deltas), axis=-1) == 0.0  # one coordinate unchanged, exactly
+    legs = np.flatnonzero(aligned & (lengths >= d.min_corridor_leg_m))
+    count = int(rng.integers(1, d.max_corridors + 1))
+    chosen: list[int] = []
+    for leg in rng.permutation(legs):
+        if len(chosen) < count and leg - 1 not in chosen and leg + 1 not in chosen:
+            chosen.append(int(leg))
+    boxes = [_corridor(rng, d, points, leg, top_m) for leg in sorted(chosen)]
+    centres = [centre for leg_centres, _ in boxes for centre in leg_centres]
+    halves = [half for _, leg_halves in boxes for half in leg_halves]
+    return np.array(centres).reshape(-1, 3), np.array(halves).reshape(-1, 3)
+
+
+def _corridor(rng, d: MixedDistribution, points, leg: int, top_m):
+    """The walls of one hallway along leg `leg` (points[leg] to points[leg + 1], parallel to an
+    axis), from the floor to top_m: two side walls, their surfaces half a width from the leg,
+    from half a width behind its start to half a width past its end, and a wall across each end.
+    Where the previous leg comes in and the next one leaves, sideways at right angles, the side
+    wall they pass has a door centred on the turn point; the last leg's far end stays open. So a
+    drone that overshoots the turn at its end meets the wall half a hallway's width past it, as
+    at the office's junctions and side doors. Returns (centres, half sizes) lists."""
+    a, b = points[leg], points[leg + 1]
+    along = (b - a)[:2]
+    length = float(np.linalg.norm(along))
+    u = along / length
+    n = np.array([-u[1], u[0]])
+    half_width = 0.5 * _uniform(rng, d.corridor_width_range_m)
+    thick = 0.5 * _uniform(rng, d.wall_thickness_range_m)
+    doors = {-1.0: [], 1.0: []}  # per side: (centre along the leg, half width) of its doors
+    open_ends = {"back": False, "front": leg + 1 == len(points) - 1}
+    for end, turn, other in (("back", a, points[leg - 1] if leg > 0 else None),
+                             ("front", b, points[leg + 2] if leg + 2 < len(points) else None)):
+        if other is None:
+            continue
+        side = float(np.sign(np.dot(other[:2] - turn[:2], n)))
+        if side == 0.0:  # the neighbouring leg goes on straight: an open end instead of a door
+            open_ends[end] = True
+        else:
+            doors[side].append((0.0 if end == "back" else length,
+                                0.5 * _uniform(rng, d.corridor_opening_range_m)))
+    lo, hi = -half_width - 2 * thick, length + half_width + 2 * thick
+    pieces = []  # (along from, along to, lateral centre, lateral half)
+    for side, side_doors in doors.items():
+        start = lo
+        for centre, half in sorted(side_doors):
+            pieces.append((start, centre - half, side * (half_width + thick), thick))
+            start = centre + half
+        pieces.append((start, hi, side * (half_width + thick), thick))
+    for end, position in (("back", -half_width - thick), ("front", length + half_width + thick)):
+        if not open_ends[end]:
+            pieces.append((position - thick, position + thick, 0.0, half_width + 2 * thick))
+    centres, halves = [], []
+    for first, last, lateral, lateral_half in pieces:
+        if last - first <= 1e-3:
+            continue
+        middle = a[:2] + u * 0.5 * (first + last) + n * lateral
+        along_half = 0.5 * (last - first)
+        half_xy = [along_half, lateral_half] if u[0] != 0.0 else [lateral_half, along_half]
+        centres.append([middle[0], middle[1], 0.5 * top_m])
+        halves.append([half_xy[0], half_xy[1], 0.5 * top_m])
+    return centres, halves
+
+
 def _block_boxes(rng, d: MixedDistribution):
     """Free-standing boxes on the ground, axis-aligned in the local frame."""
     area = d.length_m * d.width_m
@@ -400,10 +481,15 @@ def _attempt(seed: int, attempt: int, d: MixedDistribution,
     obstacles = _clear_points(obstacles, track_points, collision_radius_m + d.waypoint_margin_m)
     # Gates come after the clearing: their bars frame a waypoint closer than that on purpose.
     gate_c, gate_h, gate_yaw, gated = _gate_boxes(rng, d, waypoints, directions)
+    # So do hallways' walls (half a hallway's width from its waypoints); no draw where a
+    # distribution has none, so the other families' variants stay as they were.
+    hall_c, hall_h = np.zeros((0, 3)), np.zeros((0, 3))
+    if turning and d.corridor_probability > 0 and rng.uniform() < d.corridor_probability:
+        hall_c, hall_h = _corridor_boxes(rng, d, track_points, d.trunk_top_m)
     obstacles = obstacles._replace(
-        box_centre_m=np.vstack([obstacles.box_centre_m, gate_c]),
-        box_half_m=np.vstack([obstacles.box_half_m, gate_h]),
-        box_yaw_rad=np.concatenate([obstacles.box_yaw_rad, gate_yaw]))
+        box_centre_m=np.vstack([obstacles.box_centre_m, gate_c, hall_c]),
+        box_half_m=np.vstack([obstacles.box_half_m, gate_h, hall_h]),
+        box_yaw_rad=np.concatenate([obstacles.box_yaw_rad, gate_yaw, np.zeros(len(hall_c))]))
     sdf = planning_sdf(obstacles, d, source_hash=f"{SCENE_NAME}-{seed}-{attempt}")
     path = plan_guiding_path(
         sdf, start, waypoints, collision_radius_m + d.planner_margin_m, directions=directions,
@@ -547,3 +633,11 @@ INDOOR = MixedDistribution(
     radius_high_range_m=(0.2, 0.35), max_tilt_deg=0.0, gate_probability=0.3,
     block_density_range_per_m2=(0.005, 0.02), block_height_range_m=(0.5, 2.0),
     planner_margin_m=0.15)
+
+# MjQuad-MixedHallways: INDOOR's worlds where the right-angle tracks run along hallways (the
+# office's are 2.2-2.6 m wide, their doors 1.0 m) and turn out of them through side doors or at
+# junctions, with the wall half a hallway's width past the turn (_corridor): the place where
+# every policy trained on INDOOR fails the office's tracks (README, Generalization). More of
+# the tracks turn at right angles, and no gates, which the office does not have.
+HALLWAYS = replace(INDOOR, turning_probability=0.8, square_turn_probability=0.9,
+                   corridor_probability=1.0, gate_probability=0.0)

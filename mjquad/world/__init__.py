@@ -5,5 +5,5 @@ task_world     a scene, its tracks and the platform loaded into a TaskWorld
 tracks         tracks made ready to fly: scene found, guiding path planned and checked
 forest_random  the bank of procedural forest variants (MjQuad-ForestRandom)
 mixed_random   the banks of procedural mixed worlds (MjQuad-MixedRandom, MjQuad-MixedTurns,
-               MjQuad-MixedIndoor)
+               MjQuad-MixedIndoor, MjQuad-MixedHallways)
 """

@@ -1,6 +1,6 @@
-"""The worlds of MjQuad-MixedRandom, MjQuad-MixedTurns and MjQuad-MixedIndoor: banks of procedural
-mixed-world variants, one per seed (MixedTurns: of the distribution
-mjquad.scene.random_mixed.TURNING; MixedIndoor: of INDOOR).
+"""The worlds of MjQuad-MixedRandom, MjQuad-MixedTurns, MjQuad-MixedIndoor and MjQuad-MixedHallways:
+banks of procedural mixed-world variants, one per seed (MixedTurns: of the distribution
+mjquad.scene.random_mixed.TURNING; MixedIndoor: of INDOOR; MixedHallways: of HALLWAYS).
 
 Each variant (mjquad.scene.random_mixed) is a track of the bank with its own obstacles (leaning
 trunks, boxes, an optional ceiling: TaskContext.trunks holds an
@@ -27,6 +27,7 @@ from typing import Sequence
 from mjquad.quad.params import Platform, load_platform
 from mjquad.scene import load_scene
 from mjquad.scene.random_mixed import (
+    HALLWAYS,
     INDOOR,
     SCENE_NAME,
     TURNING,
@@ -42,7 +43,7 @@ from mjquad.world.task_world import TaskWorld, build_task_world
 DEFAULT_NUM_VARIANTS = 1024
 # The distribution each mixed family (MjQuad-<family>) draws its variants from; they share a scene.
 FAMILY_DISTRIBUTIONS = {"MixedRandom": MixedDistribution(), "MixedTurns": TURNING,
-                        "MixedIndoor": INDOOR}
+                        "MixedIndoor": INDOOR, "MixedHallways": HALLWAYS}
 HELD_OUT_FIRST_SEED = 1_000_000
 
 
@@ -96,3 +97,12 @@ def random_indoor_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: in
     """random_mixed_world of the INDOOR distribution (MjQuad-MixedIndoor)."""
     return random_mixed_world(num_variants, first_seed, config, platform,
                               FAMILY_DISTRIBUTIONS["MixedIndoor"], processes, waypoint_margin_m)
+
+
+def random_hallways_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int = 0,
+                          config: TaskConfig | None = None, platform: Platform | None = None,
+                          processes: int | None = None,
+                          waypoint_margin_m: float | None = None) -> TaskWorld:
+    """random_mixed_world of the HALLWAYS distribution (MjQuad-MixedHallways)."""
+    return random_mixed_world(num_variants, first_seed, config, platform,
+                              FAMILY_DISTRIBUTIONS["MixedHallways"], processes, waypoint_margin_m)

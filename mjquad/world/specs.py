@@ -165,6 +165,10 @@ def _family_specs(version: str) -> list[EnvSpec]:
                 generator="mixed_random:random_indoor_world",
                 summary="MixedTurns' tracks inside buildings: doors, columns, furniture and a "
                         "ceiling on the office's measures: the keywords of ForestRandom"),
+        EnvSpec("MixedHallways", version, "procedural", "mixed_random",
+                generator="mixed_random:random_hallways_world",
+                summary="MixedIndoor's worlds where the right-angle tracks run along hallways "
+                        "and turn out of them through side doors: the keywords of ForestRandom"),
     ]
 
 
