@@ -635,9 +635,10 @@ INDOOR = MixedDistribution(
     planner_margin_m=0.15)
 
 # MjQuad-MixedHallways: INDOOR's worlds where the right-angle tracks run along hallways (the
-# office's are 2.2-2.6 m wide, their doors 1.0 m) and turn out of them through side doors or at
-# junctions, with the wall half a hallway's width past the turn (_corridor): the place where
-# every policy trained on INDOOR fails the office's tracks (README, Generalization). More of
-# the tracks turn at right angles, and no gates, which the office does not have.
+# office's are 2.0 and 2.45 m wide between their walls, its doors 1.0 m) and turn out of them
+# through side doors or at junctions, with the wall half a hallway's width past the turn
+# (_corridor): the place where the policies trained on INDOOR fail the office's tracks (README,
+# Generalization). More of the tracks turn at right angles, and no gates, which the office does
+# not have.
 HALLWAYS = replace(INDOOR, turning_probability=0.8, square_turn_probability=0.9,
                    corridor_probability=1.0, gate_probability=0.0)
