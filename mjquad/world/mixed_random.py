@@ -81,28 +81,21 @@ def random_mixed_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int
     return variants_world(variants, config, platform, distribution)
 
 
-def random_turns_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int = 0,
-                       config: TaskConfig | None = None, platform: Platform | None = None,
-                       processes: int | None = None,
-                       waypoint_margin_m: float | None = None) -> TaskWorld:
-    """random_mixed_world of the TURNING distribution (MjQuad-MixedTurns)."""
-    return random_mixed_world(num_variants, first_seed, config, platform,
-                              FAMILY_DISTRIBUTIONS["MixedTurns"], processes, waypoint_margin_m)
+def _family_world(family: str):
+    """random_mixed_world of one family's distribution (FAMILY_DISTRIBUTIONS[family]), with the
+    signature that EnvSpec.world calls a generator with."""
+
+    def world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int = 0,
+              config: TaskConfig | None = None, platform: Platform | None = None,
+              processes: int | None = None, waypoint_margin_m: float | None = None) -> TaskWorld:
+        return random_mixed_world(num_variants, first_seed, config, platform,
+                                  FAMILY_DISTRIBUTIONS[family], processes, waypoint_margin_m)
+
+    world.__name__ = world.__qualname__ = f"random_{family.removeprefix('Mixed').lower()}_world"
+    world.__doc__ = f"random_mixed_world of the {family} distribution (MjQuad-{family})."
+    return world
 
 
-def random_indoor_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int = 0,
-                        config: TaskConfig | None = None, platform: Platform | None = None,
-                        processes: int | None = None,
-                        waypoint_margin_m: float | None = None) -> TaskWorld:
-    """random_mixed_world of the INDOOR distribution (MjQuad-MixedIndoor)."""
-    return random_mixed_world(num_variants, first_seed, config, platform,
-                              FAMILY_DISTRIBUTIONS["MixedIndoor"], processes, waypoint_margin_m)
-
-
-def random_hallways_world(num_variants: int = DEFAULT_NUM_VARIANTS, first_seed: int = 0,
-                          config: TaskConfig | None = None, platform: Platform | None = None,
-                          processes: int | None = None,
-                          waypoint_margin_m: float | None = None) -> TaskWorld:
-    """random_mixed_world of the HALLWAYS distribution (MjQuad-MixedHallways)."""
-    return random_mixed_world(num_variants, first_seed, config, platform,
-                              FAMILY_DISTRIBUTIONS["MixedHallways"], processes, waypoint_margin_m)
+random_turns_world = _family_world("MixedTurns")
+random_indoor_world = _family_world("MixedIndoor")
+random_hallways_world = _family_world("MixedHallways")
