@@ -95,6 +95,8 @@ GEOM_ZOO = """
     <geom type="box" size="0.5 0.5 0.5" pos="-2 2 0" rgba="1 0 0 0"/>
     <geom type="box" size="0.5 0.5 0.5" pos="0 0 2.5" material="clear"/>
     <geom type="box" size="0.3 0.3 0.3" pos="0 0 -0.4" group="4"/>
+    <geom type="cylinder" size="0.4 0.5" pos="-3 -3 0.3"/>
+    <geom type="capsule" size="0.25 0.6" pos="3 3 0.4"/>
     <body name="drone" pos="0 0 0">
       <freejoint/>
       <geom type="sphere" size="0.2"/>
@@ -125,6 +127,11 @@ def test_static_rays_equal_mj_ray_for_every_geom_type_and_skip_what_mj_ray_skips
                                           mujoco.mjtGeom.mjGEOM_CYLINDER,
                                           mujoco.mjtGeom.mjGEOM_ELLIPSOID,
                                           mujoco.mjtGeom.mjGEOM_MESH)}
+    # The upright cylinder and capsule (axes vertical to the bit) took the caster's upright test
+    # instead of the image and slab tests, and were hit.
+    upright = np.flatnonzero(caster._upright[:, 2] >= 0)
+    assert caster.geom_ids[upright].tolist() == [11, 12]
+    assert {11, 12} <= set(geom[geom >= 0].tolist())
     transparent = [8, 9]  # alpha 0 by rgba and by material
     assert not np.isin(geom, transparent + [model.body_geomadr[drone]]).any()
     assert 10 in geom  # a geom of group 4: mj_ray (geomgroup None) tests every group

@@ -39,8 +39,8 @@ def cpu_library(search_dir=None) -> ctypes.CDLL:
         pointer, integer, double = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
         library_function(library, "mjq_cast_static_rays",
                          [pointer, pointer, integer, pointer, pointer, pointer, pointer, pointer,
-                          integer, integer, pointer, pointer, pointer, double, pointer, pointer,
-                          integer], integer)
+                          pointer, integer, integer, pointer, pointer, pointer, double, pointer,
+                          pointer, integer], integer)
         library_function(library, "mjq_cast_trunk_rays",
                          [pointer, pointer, integer, double, pointer, integer, integer, pointer,
                           pointer, pointer, double, pointer, integer], integer)

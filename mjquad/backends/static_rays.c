@@ -6,7 +6,9 @@
 // sphere reaches within the ray range of the origin and overlaps the cone that holds all of that
 // environment's rays; per ray, a candidate is intersected only if the ray's image on a plane
 // across the cone falls in the image rectangle of the geom's world bounding box (a few compares)
-// and the ray segment [0, range] meets that box. Candidates are intersected with MuJoCo's own functions
+// and the ray segment [0, range] meets that box; an upright capsule or cylinder (the forests'
+// trunks) only if the ray's horizontal line passes within its radius of the axis (one line, no
+// image rectangle to build). Candidates are intersected with MuJoCo's own functions
 // (mju_rayGeom, mj_rayMesh, mj_rayHfield), and the nearest hit is kept with mj_ray's rule, so a
 // distance within the range equals mj_ray's bit for bit. A ray whose mj_ray hit lies beyond the
 // range, or that hits nothing, reports -1 and geom -1 (the task treats both as "max range").
@@ -36,6 +38,8 @@ typedef struct {
   const double* radius;     // (ngeom,) bounding sphere radii, m; INFINITY: never culled
   const double* box_lo;     // (ngeom, 3) world bounding box, m
   const double* box_hi;     // (ngeom, 3)
+  const double* upright;    // (ngeom, 3) axis x, y and radius (m) of an upright capsule or
+                            // cylinder; radius < 0: any other geom (see upright_reject)
   int nenv;
   int nray;
   const double* origin;     // (nenv, 3) ray origins, world, m
@@ -67,11 +71,14 @@ typedef struct {
   double axis[3];    // unit axis
   double min_cos;    // smallest cosine between a ray and the axis
   double half_angle; // radians, padded; PI: no usable cone (no culling by direction)
+  double cos_half;   // cos and sin of half_angle + BOUND_MARGIN (see environment_candidates)
+  double sin_half;
   double reach;      // m: a hit within the range lies this close to the origin
 } RayCone;
 
 static RayCone ray_cone(const RayJob* job, const double* dirs) {
-  RayCone cone = {{0.0, 0.0, 0.0}, -1.0, PI, 0.0};
+  RayCone cone = {.axis = {0.0, 0.0, 0.0}, .min_cos = -1.0, .half_angle = PI, .cos_half = -1.0,
+                  .sin_half = 0.0, .reach = 0.0};
   double max_norm = 0.0;
   for (int r = 0; r < job->nray; r++) {
     const double* v = dirs + 3 * r;
@@ -101,6 +108,8 @@ static RayCone ray_cone(const RayJob* job, const double* dirs) {
   }
   cone.min_cos = min_cos;
   cone.half_angle = acos(fmax(-1.0, fmin(1.0, min_cos))) + BOUND_MARGIN;
+  cone.cos_half = cos(cone.half_angle + BOUND_MARGIN);
+  cone.sin_half = sin(cone.half_angle + BOUND_MARGIN);
   return cone;
 }
 
@@ -124,12 +133,23 @@ static int environment_candidates(const RayJob* job, const double o[3], const Ra
     }
     double distance = sqrt(distance_sq);
     if (distance > radius && cone->half_angle < PI) {
-      // The sphere seen from the origin spans asin(radius / distance) around v.
+      // The sphere seen from the origin spans beta = asin(radius / distance) around v; it
+      // misses the cone where the angle of v from the axis exceeds half_angle + beta (padded).
       const double* a = cone->axis;
       double cos_v = (a[0] * v[0] + a[1] * v[1] + a[2] * v[2]) / distance;
-      double angle_v = acos(fmax(-1.0, fmin(1.0, cos_v)));
-      if (angle_v > cone->half_angle + asin(radius / distance) + BOUND_MARGIN) {
-        continue;
+      double sin_beta = radius / distance;
+      if (cone->half_angle < 0.5 * PI) {
+        // Both angles below pi / 2, so their sum below pi, where cos falls: compare cosines,
+        // cos(half + beta) = cos(half) cos(beta) - sin(half) sin(beta), no inverse trig.
+        double cos_beta = sqrt(1.0 - sin_beta * sin_beta);
+        if (cos_v < cone->cos_half * cos_beta - cone->sin_half * sin_beta - BOUND_MARGIN) {
+          continue;
+        }
+      } else {
+        double angle_v = acos(fmax(-1.0, fmin(1.0, cos_v)));
+        if (angle_v > cone->half_angle + asin(sin_beta) + BOUND_MARGIN) {
+          continue;
+        }
       }
     }
     candidate[count++] = g;
@@ -186,6 +206,19 @@ static int box_image(const double o[3], const double a[3], const double u[3], co
   rect[2] = y0 - pad_y;
   rect[3] = y1 + pad_y;
   return 1;
+}
+
+// Whether a ray surely misses an upright capsule or cylinder (its axis vertical): its
+// horizontal line passes further than the radius from the axis. q is the origin minus the axis
+// (x, y), reach_sq the squared radius with a slack; squared, cross^2 > |v_xy|^2 reach_sq with
+// cross the 2-D cross product of q and the direction. Every point of such a geom lies within the
+// radius of its axis horizontally, and projecting on the ground does not lengthen a line's
+// distance to a point, so a rejected ray misses the geom. A vertical ray (v_xy = 0) is never
+// rejected. This replaces the image and slab tests for these geoms, the forests' trunks: one
+// line instead of an image rectangle of eight corners per geom.
+static inline int upright_reject(const double q[2], double reach_sq, const double* v) {
+  const double cross = q[0] * v[1] - q[1] * v[0];
+  return cross * cross > (v[0] * v[0] + v[1] * v[1]) * reach_sq;
 }
 
 // Per-ray buffers of one thread.
@@ -278,6 +311,24 @@ static void cast_environment(const RayJob* job, int e, RayBuffers* buf) {
       image_y = buf->image + nray;
     }
     const int id = job->geom_id[g];
+    const double* up = job->upright + 3 * g;
+    if (up[2] >= 0.0) {
+      const double q[2] = {o[0] - up[0], o[1] - up[1]};
+      // The slack, 1e-9 of the squared offset, is far above the rounding of the test.
+      const double reach = up[2] + BOUND_MARGIN;
+      const double reach_sq = reach * reach + 1e-9 * (q[0] * q[0] + q[1] * q[1]);
+      for (int r = 0; r < nray; r++) {
+        if (upright_reject(q, reach_sq, dirs + 3 * r)) {
+          continue;
+        }
+        double x = ray_geom(job->m, job->d, id, o, dirs + 3 * r);
+        if (x >= 0 && (x < buf->best[r] || buf->best[r] < 0)) {
+          buf->best[r] = x;
+          buf->best_geom[r] = id;
+        }
+      }
+      continue;
+    }
     for (int r = 0; r < nray; r++) {
       // Most rays fail the image test, in runs along the grid: the branches predict well.
       if (image_x[r] < rect[0] || image_x[r] > rect[1] || image_y[r] < rect[2] ||
@@ -334,7 +385,7 @@ static void* cast_environments(void* arg) {
 // not be started or memory ran out.
 int mjq_cast_static_rays(const mjModel* m, const mjData* d, int ngeom, const int* geom_id,
                          const double* center, const double* radius, const double* box_lo,
-                         const double* box_hi, int nenv, int nray, const double* origin,
+                         const double* box_hi, const double* upright, int nenv, int nray, const double* origin,
                          const double* direction, const double* rotation, double range,
                          double* dist, int* hit_geom, int nthread) {
   if (nthread < 1) {
@@ -347,7 +398,7 @@ int mjq_cast_static_rays(const mjModel* m, const mjData* d, int ngeom, const int
   if (nthread > MJQ_MAX_THREADS) {
     nthread = MJQ_MAX_THREADS;
   }
-  RayJob base = {m, d, ngeom, geom_id, center, radius, box_lo, box_hi, nenv, nray, origin,
+  RayJob base = {m, d, ngeom, geom_id, center, radius, box_lo, box_hi, upright, nenv, nray, origin,
                  direction, rotation, range, dist, hit_geom, 0, 0};
   for (int t = 0; t < nthread; t++) {
     jobs[t] = base;

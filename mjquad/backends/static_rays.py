@@ -27,6 +27,9 @@ _BOUND_PADDING_RELATIVE = 1e-9
 # (geom_aabb); height fields are never culled.
 _NO_SPHERE_TYPES = (int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_HFIELD))
 _NO_BOX_TYPES = (int(mujoco.mjtGeom.mjGEOM_HFIELD),)
+# Capsules and cylinders whose axis is exactly vertical get the C side's one-line upright test
+# instead of the image and slab tests (the forests' trunks).
+_UPRIGHT_TYPES = (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER))
 
 
 class RayModelError(ValueError):
@@ -80,6 +83,7 @@ class StaticRayCaster:
         self.geom_ids = hittable_geoms(model, exclude_body)
         _check_model(model, self.geom_ids, exclude_body)
         self._center, self._radius, self._box_lo, self._box_hi = self._bounds()
+        self._upright = self._upright_axes()
 
     def _bounds(self):
         """Bounding spheres (centre (G, 3), radius (G,)) and world boxes (lo, hi (G, 3)), m."""
@@ -100,6 +104,20 @@ class StaticRayCaster:
         return (as_c(position, dtype=np.float64), as_c(radius, dtype=np.float64),
                 as_c(box_center - box_half, dtype=np.float64),
                 as_c(box_center + box_half, dtype=np.float64))
+
+    def _upright_axes(self):
+        """(G, 3): axis x, y and radius (m, padded as the bounds are) of each capsule or
+        cylinder whose axis is vertical to the bit, radius -1 for every other geom."""
+        model, data, ids = self.model, self.data, self.geom_ids
+        axis_z = data.geom_xmat[ids].reshape(-1, 3, 3)[:, :, 2]  # the geom's z axis, world
+        upright = np.isin(model.geom_type[ids], _UPRIGHT_TYPES) & (axis_z[:, 0] == 0.0) & \
+            (axis_z[:, 1] == 0.0)
+        position = data.geom_xpos[ids]
+        radius = model.geom_size[ids, 0]
+        radius = radius + _BOUND_PADDING_M + _BOUND_PADDING_RELATIVE * (
+            radius + np.linalg.norm(position[:, :2], axis=-1))
+        return np.ascontiguousarray(np.concatenate(
+            [position[:, :2], np.where(upright, radius, -1.0)[:, None]], axis=1), dtype=np.float64)
 
     def cast(self, origins_m, directions_world, return_geoms: bool = False):
         """Distances (N, R) (m, -1 beyond max_range_m or no hit) of rays from origins (N, 3)
@@ -133,7 +151,8 @@ class StaticRayCaster:
         status = self._library.mjq_cast_static_rays(
             self.model._address, self.data._address, len(self.geom_ids),
             self.geom_ids.ctypes.data, self._center.ctypes.data, self._radius.ctypes.data,
-            self._box_lo.ctypes.data, self._box_hi.ctypes.data, num_envs, num_rays,
+            self._box_lo.ctypes.data, self._box_hi.ctypes.data, self._upright.ctypes.data,
+            num_envs, num_rays,
             origins.ctypes.data, directions.ctypes.data,
             None if rotations is None else rotations.ctypes.data, self.max_range_m,
             dist.ctypes.data, None if geoms is None else geoms.ctypes.data, self.nthread)
