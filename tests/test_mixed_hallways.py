@@ -124,8 +124,8 @@ def test_hallway_variants_have_a_wall_past_their_turns_and_paths_that_keep_clear
     # hallways: 72 % expected, 10 of seeds 0-11 measured.
     assert with_hallways >= 8
     # A drone that flies on straight at a turn meets a wall half a hallway's width past it:
-    # measured at 29 of the 51 turns of seeds 0-11 (the others turn in a room or at a wall
-    # across the patch, where the wall ahead stands further or not at all).
+    # measured at 29 of the 51 turns of seeds 0-11 (at the others no hallway ends or starts,
+    # and the nearest obstacle ahead stands elsewhere or not within 4 m).
     assert walls_past_turns >= turns / 3
 
 
