@@ -24,7 +24,6 @@ from mjquad.backends.static_rays import StaticRayCaster
 from mjquad.quad.depth import ray_directions_body
 from mjquad.quad.model import build_model, quad_index
 from mjquad.scene.registry import resolve_scene_path
-from mjquad.task.observation import rotation_matrix_from_quaternion
 from mjquad.world.tracks import load_track
 
 
@@ -38,12 +37,14 @@ def flight_states(track_name: str, count: int, seed: int = 0):
     origins += rng.normal(0.0, 0.3, (count, 3))
     heading = path[segment + 1] - path[segment]
     yaw = np.arctan2(heading[:, 1], heading[:, 0]) + rng.normal(0.0, 0.2, count)
-    pitch = rng.uniform(0.3, 0.8, count)  # nose down, about the body y axis
-    # The quaternion of yaw about z, then pitch about the turned y axis (w, x, y, z).
-    quaternion = np.stack([np.cos(yaw / 2) * np.cos(pitch / 2), -np.sin(yaw / 2) * np.sin(pitch / 2),
-                           np.cos(yaw / 2) * np.sin(pitch / 2), np.sin(yaw / 2) * np.cos(pitch / 2)],
-                          axis=-1)
-    return origins, rotation_matrix_from_quaternion(quaternion)
+    pitch = rng.uniform(0.3, 0.8, count)  # nose down: about the body y axis
+    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    zero, one = np.zeros(count), np.ones(count)
+    yawed = np.stack([np.stack([cy, -sy, zero], -1), np.stack([sy, cy, zero], -1),
+                      np.stack([zero, zero, one], -1)], -2)
+    pitched = np.stack([np.stack([cp, zero, sp], -1), np.stack([zero, one, zero], -1),
+                        np.stack([-sp, zero, cp], -1)], -2)
+    return origins, yawed @ pitched  # yaw about world z, then pitch about the turned y axis
 
 
 def main() -> None:

@@ -129,9 +129,12 @@ def test_hallway_variants_have_a_wall_past_their_turns_and_paths_that_keep_clear
     assert walls_past_turns >= turns / 3
 
 
-def test_indoor_variants_have_no_hallways():
+def test_indoor_variants_have_no_hallways_and_hallway_variants_no_gates():
     assert INDOOR.corridor_probability == 0.0
-    assert HALLWAYS.max_boxes == INDOOR.max_boxes + CORRIDOR_MAX_BOXES * HALLWAYS.max_corridors
+    # The padded box count: INDOOR's 3 walls of 4 boxes, 2 gates of 4 and 9 blocks (29); HALLWAYS
+    # drops the gates it never draws and adds 3 hallways of 6.
+    assert INDOOR.max_boxes == 12 + 8 + 9
+    assert HALLWAYS.max_boxes == 12 + 9 + CORRIDOR_MAX_BOXES * HALLWAYS.max_corridors
 
 
 def test_mixed_hallways_ids_and_generalize_family():

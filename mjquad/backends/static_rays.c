@@ -23,6 +23,7 @@
 #include <mujoco/mujoco.h>
 
 #include "thread_split.h"
+#include "upright_line.h"
 
 // Padding of bounding spheres and boxes (m) and of the ray cone (radians): far above the
 // rounding error of the intersection arithmetic, far below any obstacle size.
@@ -39,7 +40,7 @@ typedef struct {
   const double* box_lo;     // (ngeom, 3) world bounding box, m
   const double* box_hi;     // (ngeom, 3)
   const double* upright;    // (ngeom, 3) axis x, y and radius (m) of an upright capsule or
-                            // cylinder; radius < 0: any other geom (see upright_reject)
+                            // cylinder; radius < 0: any other geom (upright_line.h)
   int nenv;
   int nray;
   const double* origin;     // (nenv, 3) ray origins, world, m
@@ -208,19 +209,6 @@ static int box_image(const double o[3], const double a[3], const double u[3], co
   return 1;
 }
 
-// Whether a ray surely misses an upright capsule or cylinder (its axis vertical): its
-// horizontal line passes further than the radius from the axis. q is the origin minus the axis
-// (x, y), reach_sq the squared radius with a slack; squared, cross^2 > |v_xy|^2 reach_sq with
-// cross the 2-D cross product of q and the direction. Every point of such a geom lies within the
-// radius of its axis horizontally, and projecting on the ground does not lengthen a line's
-// distance to a point, so a rejected ray misses the geom. A vertical ray (v_xy = 0) is never
-// rejected. This replaces the image and slab tests for these geoms, the forests' trunks: one
-// line instead of an image rectangle of eight corners per geom.
-static inline int upright_reject(const double q[2], double reach_sq, const double* v) {
-  const double cross = q[0] * v[1] - q[1] * v[0];
-  return cross * cross > (v[0] * v[0] + v[1] * v[1]) * reach_sq;
-}
-
 // Per-ray buffers of one thread.
 typedef struct {
   double* world;    // (nray, 3) world directions of the current environment (if rotated)
@@ -231,6 +219,15 @@ typedef struct {
   double* zeros;    // (nray,) image coordinates for boxes without an image rectangle
   int* candidate;   // (ngeom,)
 } RayBuffers;
+
+// mj_ray's rule for ray r's hit x of geom id (x < 0: none): the nearest non-negative distance
+// wins; geoms come in increasing id order, so a tie keeps the lower id.
+static inline void keep_nearest(RayBuffers* buf, int r, double x, int id) {
+  if (x >= 0 && (x < buf->best[r] || buf->best[r] < 0)) {
+    buf->best[r] = x;
+    buf->best_geom[r] = id;
+  }
+}
 
 // Whether the segment o + t dir, t in [0, tmax], meets the box (slab test), from the box
 // corners relative to the origin (lo_o = lo - o, hi_o = hi - o) and 1 / dir. A zero direction
@@ -298,6 +295,22 @@ static void cast_environment(const RayJob* job, int e, RayBuffers* buf) {
   // Geoms in increasing id order, so ties between geoms go to the lower id, as in mj_ray.
   for (int k = 0; k < ncandidate; k++) {
     int g = buf->candidate[k];
+    const int id = job->geom_id[g];
+    const double* up = job->upright + 3 * g;
+    if (up[2] >= 0.0) {
+      // An upright capsule or cylinder (the forests' trunks): the ray's horizontal line against
+      // its axis (upright_line.h) instead of an image rectangle of eight corners and slab tests.
+      const double q[2] = {o[0] - up[0], o[1] - up[1]};
+      // The slack, 1e-9 of the squared offset, is far above the rounding of the test.
+      const double reach = up[2] + BOUND_MARGIN;
+      const double reach_sq = reach * reach + 1e-9 * (q[0] * q[0] + q[1] * q[1]);
+      for (int r = 0; r < nray; r++) {
+        if (!upright_line_misses(q, dirs + 3 * r, reach_sq)) {
+          keep_nearest(buf, r, ray_geom(job->m, job->d, id, o, dirs + 3 * r), id);
+        }
+      }
+      continue;
+    }
     const double* lo = job->box_lo + 3 * g;
     const double* hi = job->box_hi + 3 * g;
     const double lo_o[3] = {lo[0] - o[0], lo[1] - o[1], lo[2] - o[2]};
@@ -310,25 +323,6 @@ static void cast_environment(const RayJob* job, int e, RayBuffers* buf) {
       image_x = buf->image;
       image_y = buf->image + nray;
     }
-    const int id = job->geom_id[g];
-    const double* up = job->upright + 3 * g;
-    if (up[2] >= 0.0) {
-      const double q[2] = {o[0] - up[0], o[1] - up[1]};
-      // The slack, 1e-9 of the squared offset, is far above the rounding of the test.
-      const double reach = up[2] + BOUND_MARGIN;
-      const double reach_sq = reach * reach + 1e-9 * (q[0] * q[0] + q[1] * q[1]);
-      for (int r = 0; r < nray; r++) {
-        if (upright_reject(q, reach_sq, dirs + 3 * r)) {
-          continue;
-        }
-        double x = ray_geom(job->m, job->d, id, o, dirs + 3 * r);
-        if (x >= 0 && (x < buf->best[r] || buf->best[r] < 0)) {
-          buf->best[r] = x;
-          buf->best_geom[r] = id;
-        }
-      }
-      continue;
-    }
     for (int r = 0; r < nray; r++) {
       // Most rays fail the image test, in runs along the grid: the branches predict well.
       if (image_x[r] < rect[0] || image_x[r] > rect[1] || image_y[r] < rect[2] ||
@@ -336,12 +330,7 @@ static void cast_environment(const RayJob* job, int e, RayBuffers* buf) {
           !slab_hit(lo_o, hi_o, buf->inv[r], buf->inv[nray + r], buf->inv[2 * nray + r], tmax)) {
         continue;
       }
-      double x = ray_geom(job->m, job->d, id, o, dirs + 3 * r);
-      // mj_ray's rule: the nearest non-negative distance wins.
-      if (x >= 0 && (x < buf->best[r] || buf->best[r] < 0)) {
-        buf->best[r] = x;
-        buf->best_geom[r] = id;
-      }
+      keep_nearest(buf, r, ray_geom(job->m, job->d, id, o, dirs + 3 * r), id);
     }
   }
   for (int r = 0; r < nray; r++) {
@@ -385,8 +374,8 @@ static void* cast_environments(void* arg) {
 // not be started or memory ran out.
 int mjq_cast_static_rays(const mjModel* m, const mjData* d, int ngeom, const int* geom_id,
                          const double* center, const double* radius, const double* box_lo,
-                         const double* box_hi, const double* upright, int nenv, int nray, const double* origin,
-                         const double* direction, const double* rotation, double range,
+                         const double* box_hi, const double* upright, int nenv, int nray,
+                         const double* origin, const double* direction, const double* rotation, double range,
                          double* dist, int* hit_geom, int nthread) {
   if (nthread < 1) {
     nthread = 1;
@@ -398,8 +387,8 @@ int mjq_cast_static_rays(const mjModel* m, const mjData* d, int ngeom, const int
   if (nthread > MJQ_MAX_THREADS) {
     nthread = MJQ_MAX_THREADS;
   }
-  RayJob base = {m, d, ngeom, geom_id, center, radius, box_lo, box_hi, upright, nenv, nray, origin,
-                 direction, rotation, range, dist, hit_geom, 0, 0};
+  RayJob base = {m, d, ngeom, geom_id, center, radius, box_lo, box_hi, upright, nenv, nray,
+                 origin, direction, rotation, range, dist, hit_geom, 0, 0};
   for (int t = 0; t < nthread; t++) {
     jobs[t] = base;
     jobs[t].env_begin = (int)((long long)nenv * t / nthread);

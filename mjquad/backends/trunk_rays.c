@@ -24,6 +24,7 @@
 #include <stdlib.h>
 
 #include "thread_split.h"
+#include "upright_line.h"
 
 #define MIN_VALUE 1e-15      // mjMINVAL, as ray_geometry.MIN_VALUE
 #define BOUND_MARGIN 1e-3    // as ray_geometry.BOUND_MARGIN_M
@@ -130,8 +131,7 @@ static void cast_environment(const TrunkRayJob* job, int e, double* world, doubl
     const double reach_sq = r * r + slack;
     for (int k = 0; k < nray; k++) {
       const double* v = dirs + 3 * k;
-      const double cross = q[0] * v[1] - q[1] * v[0];
-      if (cross * cross > (v[0] * v[0] + v[1] * v[1]) * reach_sq) {
+      if (upright_line_misses(q, v, reach_sq)) {
         continue;
       }
       const double hit = trunk_hit(q, o[2], v, r, job->height);

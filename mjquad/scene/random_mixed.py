@@ -135,8 +135,10 @@ class MixedDistribution:
     def max_boxes(self) -> int:
         """Upper bound of a variant's box count (the padded size of the box arrays)."""
         blocks = int(math.ceil(self.block_density_range_per_m2[1] * self.length_m * self.width_m))
+        # A kind of box that a distribution never draws takes no padded slots (no rays cast at it).
+        gates = 4 * self.max_gates if self.gate_probability > 0 else 0
         hallways = CORRIDOR_MAX_BOXES * self.max_corridors if self.corridor_probability > 0 else 0
-        return 4 * self.max_walls + 4 * self.max_gates + blocks + hallways
+        return 4 * self.max_walls + gates + blocks + hallways
 
     @property
     def local_lo(self) -> np.ndarray:
